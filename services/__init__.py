@@ -1,0 +1,1 @@
+"""The ActiveVital processes. A service imports ``activevital.common`` and never another service."""
