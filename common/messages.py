@@ -403,6 +403,22 @@ class SimTruth(Message):
     body_moving: bool = Field(default=False, description="[-] a random body movement is in progress")
 
 
+class SimClock(Message):
+    """The simulated world's clock: sensor time t [s] = (wall_ns - epoch_wall_ns) * speed / 1e9.
+
+    Owned by the simulated radar driver; the other simulated drivers ask for it before they start so
+    that every process evaluates the same scenario at the same sensor times.
+    """
+
+    schema_name: ClassVar[str] = "activevital.SimClock"
+
+    epoch_wall_ns: int = Field(ge=0, description="[ns] wall-clock (Unix) time at which sensor time is 0")
+    speed: float = Field(gt=0, le=1000, description="[-] simulated seconds per wall-clock second")
+    duration_s: float = Field(gt=0, description="[s] scenario duration; drivers stop producing after it")
+    scenario: str = Field(description="[-] scenario name")
+    scenario_json: str = Field(description="[-] the scenario, as JSON, so that every driver simulates the same world")
+
+
 # --------------------------------------------------------------------------------------------------
 # Services
 
@@ -434,6 +450,7 @@ ALL_MESSAGES: tuple[type[Message], ...] = (
     VitalsEstimate,
     VitalsWaveform,
     SimTruth,
+    SimClock,
     Status,
 )
 

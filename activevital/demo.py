@@ -1,0 +1,332 @@
+"""``activevital demo``: the whole simulated closed loop, every service its own OS process.
+
+It starts a router on a free loopback port, the recorder, vitals, controller, arm, vision and camera
+services, waits until each is alive (liveliness), then starts the simulated radar, which owns the
+simulated clock. While the scenario runs it prints one row per vitals window (true versus estimated HR
+and BR, the controller state and the incidence angle). At the end it stops every process with SIGTERM
+(SIGKILL after a grace period, reported), scores the recording with the paper's protocol and prints a
+summary (and, with ``--json``, one JSON object as the last line of stdout).
+
+All results are simulated: the summary names the scenario and seed that produce them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from activevital.common import codec
+from activevital.common.bus import BusSettings, session
+from activevital.common.errors import ActiveVitalError, BusError, ConfigError
+from activevital.common.keys import Stream, liveliness_key
+from activevital.common.messages import ControllerStatus, SimTruth, VitalsEstimate
+
+ROBOT_ID = "demo"
+STOP_GRACE_S = 5.0
+
+
+@dataclass
+class DemoOptions:
+    """What the user asked for on the command line."""
+
+    scenario: str = "unconstrained"
+    paradigm: str = "active"
+    duration_s: float = 75.0
+    speed: float = 1.0
+    seed: int | None = None
+    record: Path | None = None
+    algorithm: str = "activevital"
+    json_output: bool = False
+    orientation: str = "normal"
+    start_timeout_s: float = 90.0
+
+
+@dataclass
+class _Proc:
+    name: str
+    popen: subprocess.Popen
+    log_path: Path
+
+
+@dataclass
+class _Live:
+    """What the demo sees on the bus while the run goes on."""
+
+    truths: list[SimTruth] = field(default_factory=list)
+    estimates: list[VitalsEstimate] = field(default_factory=list)
+    status: ControllerStatus | None = None
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait_port(port: int, proc: _Proc, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.popen.poll() is not None:
+            raise BusError(f"the router exited with code {proc.popen.returncode}; see {proc.log_path}")
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.settimeout(0.2)
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    raise BusError(f"the router did not listen on 127.0.0.1:{port} within {timeout_s} s")
+
+
+def _start(name: str, args: list[str], env: dict[str, str], log_dir: Path) -> _Proc:
+    log_path = log_dir / f"{name}.log"
+    log = open(log_path, "wb")  # noqa: SIM115 - handed to the child, closed at stop
+    popen = subprocess.Popen(
+        [sys.executable, "-m", "activevital.cli", *args],
+        env=env,
+        stdin=subprocess.DEVNULL,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    log.close()
+    return _Proc(name, popen, log_path)
+
+
+def _stop(procs: list[_Proc]) -> list[str]:
+    """SIGTERM every process (in the order given), SIGKILL any that outlives the grace period."""
+    problems = []
+    for p in procs:
+        if p.popen.poll() is None:
+            p.popen.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + STOP_GRACE_S
+    for p in procs:
+        try:
+            p.popen.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.popen.kill()
+            p.popen.wait()
+            problems.append(f"{p.name} ignored SIGTERM for {STOP_GRACE_S} s and was killed")
+            continue
+        if p.popen.returncode not in (0, -signal.SIGTERM):
+            problems.append(f"{p.name} exited with code {p.popen.returncode} (log: {p.log_path})")
+    return problems
+
+
+def _wait_alive(bus: BusSettings, zsession, names: list[str], procs: list[_Proc], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    missing = set(names)
+    while missing and time.monotonic() < deadline:
+        for p in procs:
+            if p.popen.poll() is not None:
+                tail = p.log_path.read_text(errors="replace")[-2000:]
+                raise ActiveVitalError(f"{p.name} exited at start (code {p.popen.returncode}):\n{tail}")
+        for reply in zsession.liveliness().get(liveliness_key(bus.robot_id, "*"), timeout=1.0):
+            if reply.ok is not None:
+                missing.discard(str(reply.ok.key_expr).rsplit("/", 1)[-1])
+        if missing:
+            time.sleep(0.1)
+    if missing:
+        raise ActiveVitalError(f"services not alive after {timeout_s} s: {sorted(missing)}")
+
+
+def _fmt(v: float | None, width: int = 6) -> str:
+    return f"{v:{width}.1f}" if v is not None and math.isfinite(v) else " " * (width - 2) + "--"
+
+
+def run_demo(options: DemoOptions) -> int:
+    """Run the demo; returns the exit code (0 when every process started, ran and stopped cleanly)."""
+    from activevital.sim.scenario import load_scenario
+
+    scenario = load_scenario(options.scenario)
+    seed = options.seed if options.seed is not None else scenario.seed
+    if options.duration_s <= 0 or options.speed <= 0:
+        raise ConfigError("--duration and --speed must be positive")
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    record = options.record or Path("runs") / f"demo-{stamp}.mcap"
+    record.parent.mkdir(parents=True, exist_ok=True)
+    log_dir = record.with_suffix("").with_name(record.stem + "-logs")
+    log_dir.mkdir(parents=True, exist_ok=True)
+    port = _free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    env = dict(os.environ)
+    env.update({"ACTIVEVITAL_CONNECT": endpoint, "ACTIVEVITAL_ROBOT_ID": ROBOT_ID, "PYTHONUNBUFFERED": "1"})
+    env.pop("ACTIVEVITAL_ZENOH_CONFIG", None)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(var, "1")
+    bus = BusSettings(robot_id=ROBOT_ID, connect=[endpoint])
+    out = sys.stdout
+    say = (lambda text: print(text, file=sys.stderr)) if options.json_output else (lambda text: print(text, file=out))
+
+    say(
+        f"ActiveVital demo (SIMULATED): scenario {scenario.name!r} seed {seed}, paradigm {options.paradigm}, "
+        f"{options.duration_s:g} s at {options.speed:g}x, algorithm {options.algorithm}"
+    )
+    say(f"  recording {record}   logs {log_dir}/   bus {endpoint}")
+
+    procs: list[_Proc] = []
+    services: list[_Proc] = []
+    problems: list[str] = []
+    live = _Live()
+    try:
+        router = _start("router", ["router", "--listen", endpoint], env, log_dir)
+        procs.append(router)
+        _wait_port(port, router, 30.0)
+        plan = [
+            ("recorder", ["record", "-o", str(record)]),
+            ("vitals", ["vitals", "--algorithm", options.algorithm]),
+            ("controller", ["controller", "--paradigm", options.paradigm, "--orientation", options.orientation]),
+            ("arm", ["arm", "--driver", "sim"]),
+            ("vision", ["vision", "--keypoints", "sim"]),
+            ("camera", ["camera", "--driver", "sim"]),
+        ]
+        for name, args in plan:
+            services.append(_start(name, args, env, log_dir))
+        procs.extend(services)
+        with session(bus) as zs:
+            _wait_alive(bus, zs, [n for n, _ in plan], procs, options.start_timeout_s)
+            subs = _watch(zs, bus, live)
+            radar_args = [
+                "radar-ingest", "--driver", "sim", "--scenario", options.scenario, "--seed", str(seed),
+                "--duration", str(options.duration_s), "--speed", str(options.speed),
+            ]
+            radar = _start("radar_ingest", radar_args, env, log_dir)
+            procs.append(radar)
+            services.append(radar)
+            _wait_alive(bus, zs, ["radar_ingest"], procs, options.start_timeout_s)
+            say(f"{'t [s]':>7} {'HR true':>8} {'HR est':>7} {'BR true':>8} {'BR est':>7} {'state':>8} {'incid.':>7}  flags")
+            _run_until_done(options, live, procs, say)
+            for sub in subs:
+                sub.undeclare()
+    finally:
+        # Sensors first so that nothing new arrives, the recorder after every producer, the router last.
+        order = [p for p in procs if p.name == "radar_ingest"] + [
+            p for p in procs if p.name not in ("radar_ingest", "recorder", "router")
+        ] + [p for p in procs if p.name == "recorder"] + [p for p in procs if p.name == "router"]
+        problems += _stop(order[:-2])
+        problems += _stop(order[-2:-1]) + _stop(order[-1:])
+
+    summary = _summarise(options, scenario.name, seed, record, problems)
+    _print_summary(summary, say)
+    if options.json_output:
+        print(json.dumps(summary), file=out)
+    return 0 if not problems else 1
+
+
+def _watch(zs, bus: BusSettings, live: _Live) -> list:
+    def on(kind):
+        def callback(sample) -> None:
+            try:
+                message = codec.decode(sample.payload.to_bytes(), kind)
+            except ActiveVitalError:
+                return
+            with live.lock:
+                if kind is SimTruth:
+                    live.truths.append(message)
+                elif kind is VitalsEstimate:
+                    live.estimates.append(message)
+                else:
+                    live.status = message
+
+        return callback
+
+    return [
+        zs.declare_subscriber(bus.key(Stream.SIM_TRUTH), on(SimTruth)),
+        zs.declare_subscriber(bus.key(Stream.VITALS_ESTIMATE), on(VitalsEstimate)),
+        zs.declare_subscriber(bus.key(Stream.CONTROLLER_STATUS), on(ControllerStatus)),
+    ]
+
+
+def _run_until_done(options: DemoOptions, live: _Live, procs: list[_Proc], say) -> None:
+    """Print windows as they come; return when the scenario's sensor time has run out."""
+    end_ns = int(options.duration_s * 1e9)
+    printed = 0
+    last_progress = time.monotonic()
+    last_truth_ns = -1
+    wall_budget = options.duration_s / options.speed + 60.0
+    started = time.monotonic()
+    while True:
+        for p in procs:
+            if p.popen.poll() is not None:
+                raise ActiveVitalError(f"{p.name} died during the run (code {p.popen.returncode}); see {p.log_path}")
+        with live.lock:
+            fresh = live.estimates[printed:]
+            truths = list(live.truths[-200:]) if fresh else []
+            status = live.status
+            newest = live.truths[-1].header.stamp_ns if live.truths else -1
+        for e in fresh:
+            true_hr, true_br = _truth_rates(truths, e.window_start_ns, e.window_end_ns)
+            state = status.state.value if status else "-"
+            incidence = truths[-1].incidence_deg if truths else None
+            say(
+                f"{e.header.stamp_ns / 1e9:7.1f} {_fmt(true_hr, 8)} {_fmt(e.hr_bpm, 7)} {_fmt(true_br, 8)} "
+                f"{_fmt(e.br_bpm, 7)} {state:>8} {_fmt(incidence, 7)}  {','.join(e.flags)}"
+            )
+        printed += len(fresh)
+        if newest != last_truth_ns:
+            last_truth_ns, last_progress = newest, time.monotonic()
+        # Done when the truth clock reached the end and the last window had time to arrive.
+        if newest >= end_ns - int(0.2e9) and time.monotonic() - last_progress > 1.0 + 2.0 / options.speed:
+            return
+        if time.monotonic() - last_progress > 30.0 or time.monotonic() - started > wall_budget:
+            raise ActiveVitalError("the simulation stopped making progress; see the logs")
+        time.sleep(0.1)
+
+
+def _truth_rates(truths: list[SimTruth], start_ns: int, end_ns: int) -> tuple[float | None, float | None]:
+    inside = [t for t in truths if start_ns <= t.header.stamp_ns <= end_ns]
+    if not inside:
+        return None, None
+    return sum(t.hr_bpm for t in inside) / len(inside), sum(t.br_bpm for t in inside) / len(inside)
+
+
+def _summarise(options: DemoOptions, scenario: str, seed: int, record: Path, problems: list[str]) -> dict:
+    from activevital.evaluation.offline import alignment_summary, load_run, score_run
+
+    run = load_run(record)
+    metrics = score_run(run)
+    summary = {
+        "simulated": True,
+        "scenario": scenario,
+        "seed": seed,
+        "paradigm": options.paradigm,
+        "orientation": options.orientation,
+        "algorithm": options.algorithm,
+        "duration_s": options.duration_s,
+        "speed": options.speed,
+        **metrics,
+        "alignment": alignment_summary(run),
+        "recording": str(record),
+        "problems": problems,
+    }
+    return summary
+
+
+def _print_summary(summary: dict, say) -> None:
+    a = summary["alignment"]
+    say("")
+    say(f"summary (SIMULATED, scenario {summary['scenario']!r}, seed {summary['seed']}, paradigm {summary['paradigm']}):")
+    say(
+        f"  HR  MAE {_fmt(summary['hr_mae_bpm'])} bpm  RMSE {_fmt(summary['hr_rmse_bpm'])} bpm over {summary['hr_windows']} windows"
+    )
+    say(f"  BR  MAE {_fmt(summary['br_mae_bpm'])} /min")
+    say(f"  BI  MAE {_fmt(summary['bi_mae_s'], 6)} s  RMSE {_fmt(summary['bi_rmse_s'], 6)} s over {summary['bi_intervals']} intervals")
+    say(
+        f"  alignment: aligned={a['aligned']} time_to_align={_fmt(a['time_to_align_s'])} s  lateral={_fmt(_cm(a['lateral_error_m']))} cm "
+        f"vertical={_fmt(_cm(a['vertical_error_m']))} cm depth={_fmt(_cm(a['depth_error_m']))} cm incidence={_fmt(a['incidence_deg'])} deg"
+    )
+    say(f"  recording: {summary['recording']}")
+    for p in summary["problems"]:
+        say(f"  problem: {p}")
+
+
+def _cm(v: float | None) -> float | None:
+    return None if v is None else 100.0 * v

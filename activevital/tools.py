@@ -1,0 +1,157 @@
+"""Small user tools: live queries, the status of a deployment, importing captures, recovering recordings."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from activevital.common.bus import BusSettings, get, session
+from activevital.common.errors import BusError, RecordingError
+from activevital.common.keys import Stream, liveliness_key, status_key
+from activevital.common.messages import Status, VitalsEstimate
+
+
+def _estimate_row(e: VitalsEstimate) -> dict:
+    return {
+        "stamp_s": e.header.stamp_ns / 1e9,
+        "algorithm": e.algorithm,
+        "hr_bpm": e.hr_bpm,
+        "br_bpm": e.br_bpm,
+        "hr_valid": e.hr_valid,
+        "br_valid": e.br_valid,
+        "breath_intervals_s": e.breath_intervals_s,
+        "range_m": e.range_m,
+        "motion": e.motion,
+        "flags": e.flags,
+    }
+
+
+def _fmt(value: float | None, unit: str) -> str:
+    return f"{value:6.1f} {unit}" if value is not None else "   --  " + unit
+
+
+def query_vitals(bus: BusSettings, history_s: float | None, as_json: bool, timeout_s: float) -> int:
+    """Print the latest estimate (or the last ``history_s`` seconds) from the live vitals service."""
+    with session(bus) as s:
+        if history_s is None:
+            estimates = get(s, bus.key(Stream.VITALS_LATEST), VitalsEstimate, timeout_s=timeout_s)
+        else:
+            estimates = get(s, f"{bus.key(Stream.VITALS_HISTORY)}?seconds={history_s}", VitalsEstimate, timeout_s=timeout_s)
+    if not estimates:
+        raise BusError(
+            f"no answer on {bus.key(Stream.VITALS_LATEST)} within {timeout_s} s: is the vitals service running "
+            f"(robot id {bus.robot_id!r}, endpoint {bus.connect}) and has it completed a first window?"
+        )
+    if as_json:
+        rows = [_estimate_row(e) for e in estimates]
+        print(json.dumps(rows[-1] if history_s is None else rows))
+        return 0
+    for e in estimates:
+        print(
+            f"t={e.header.stamp_ns / 1e9:8.1f} s  HR {_fmt(e.hr_bpm, 'bpm')}  BR {_fmt(e.br_bpm, '/min')}  "
+            f"range {e.range_m:.2f} m  {e.algorithm}{'  [' + ','.join(e.flags) + ']' if e.flags else ''}"
+        )
+    return 0
+
+
+def show_status(bus: BusSettings, as_json: bool, timeout_s: float) -> int:
+    """List the services alive on the bus (liveliness) with what their status queryables answer."""
+    with session(bus) as s:
+        alive = sorted(
+            str(r.ok.key_expr).rsplit("/", 1)[-1]
+            for r in s.liveliness().get(liveliness_key(bus.robot_id, "*"), timeout=timeout_s)
+            if r.ok is not None
+        )
+        statuses: dict[str, Status | None] = {}
+        for name in alive:
+            try:
+                replies = get(s, status_key(bus.robot_id, name), Status, timeout_s=timeout_s)
+            except BusError:
+                replies = []
+            statuses[name] = replies[0] if replies else None
+    if as_json:
+        print(json.dumps({n: (st.model_dump(mode="json", exclude={"header"}) if st else None) for n, st in statuses.items()}))
+        return 0 if alive else 1
+    if not alive:
+        print(f"no ActiveVital service alive for robot {bus.robot_id!r} via {bus.connect}")
+        return 1
+    for name, st in statuses.items():
+        if st is None:
+            print(f"{name:14s} alive, status did not answer")
+            continue
+        counters = " ".join(f"{k}={v}" for k, v in sorted(st.counters.items()))
+        print(f"{name:14s} {st.state:8s} up {st.uptime_s:7.1f} s  {counters}")
+        if st.last_error:
+            print(f"{'':14s} last error: {st.last_error}")
+    return 0
+
+
+def import_recording(kind: str, path: Path, output: Path, cfg: Path | None = None, device: str | None = None) -> int:
+    """Convert a real capture (DCA1000 .bin + .cfg, or an Infineon folder) to an MCAP recording."""
+    from tqdm import tqdm
+
+    from activevital.common.keys import key
+    from activevital.common.recording import RecordingWriter
+    from activevital.services.radar_ingest.drivers.importers import import_source
+
+    config, frames = import_source(kind, path, cfg_path=cfg, device=device)  # type: ignore[arg-type]
+    robot = "imported"
+    partial = output.with_name(output.name + ".partial")
+    count = 0
+    try:
+        with RecordingWriter(partial) as writer:
+            writer.write_message(key(robot, Stream.RADAR_CONFIG), config, config.header.stamp_ns)
+            for frame in tqdm(frames, desc=f"import {path.name}", unit="frame", disable=None):
+                writer.write_message(key(robot, Stream.RADAR_FRAMES), frame, frame.header.stamp_ns)
+                count += 1
+        partial.replace(output)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+    print(f"wrote {output}: {count} frames of {config.model} ({config.num_rx} rx, {config.frame_rate_hz:.2f} Hz)")
+    return 0
+
+
+def recover_recording(path: Path, output: Path | None) -> int:
+    """Rewrite a recording whose writer died (no summary, maybe a torn chunk) with a full index.
+
+    Every complete chunk is kept; what the dead recorder had not yet written out as a chunk is lost.
+    """
+    from mcap.exceptions import McapError
+    from mcap.stream_reader import StreamReader
+    from mcap.records import Channel, Chunk, Message, Schema
+
+    from activevital.common.recording import RecordingWriter
+
+    target = output or path.with_name(path.stem + ".recovered.mcap")
+    if not path.is_file():
+        raise RecordingError(f"{path}: recording not found")
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    kept = 0
+    torn = False
+    started = time.monotonic()
+    with open(path, "rb") as f, RecordingWriter(target) as writer:
+        reader = StreamReader(f, skip_magic=False, emit_chunks=False)
+        try:
+            for record in reader.records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    writer.write(channels[record.channel_id].topic, bytes(record.data), record.log_time, record.publish_time)
+                    kept += 1
+                elif isinstance(record, Chunk):
+                    continue
+        except (McapError, EOFError, ValueError, OSError, Exception) as exc:  # a torn tail ends the scan
+            torn = True
+            reason = str(exc) or type(exc).__name__
+        else:
+            reason = ""
+    print(json.dumps({
+        "input": str(path), "output": str(target), "messages_kept": kept, "torn_tail": torn,
+        "reason": reason, "seconds": round(time.monotonic() - started, 3),
+    }))
+    return 0

@@ -1,0 +1,217 @@
+"""Zenoh sessions from settings, and typed publish / subscribe / query helpers.
+
+Defaults are safe for a robot in a home: client mode, one explicit loopback endpoint (the local router,
+``activevital router``), multicast scouting off, and nothing listening unless configured. A deployment
+that needs TLS or access control passes a Zenoh JSON5 configuration file, which is loaded first; the
+explicit settings then override it.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Literal, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from . import codec
+from .errors import BusError, ConfigError, DecodeError
+from .keys import Stream, key
+from .messages import Message
+
+log = logging.getLogger(__name__)
+
+DEFAULT_PORT = 7447
+DEFAULT_ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
+
+M = TypeVar("M", bound=Message)
+
+
+class BusSettings(BaseModel):
+    """How a process joins the bus."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    robot_id: str = Field(default="robot0", description="[-] robot name, the second chunk of every key")
+    mode: Literal["client", "peer", "router"] = Field(default="client", description="[enum] Zenoh session mode")
+    connect: list[str] = Field(default_factory=lambda: [DEFAULT_ENDPOINT], description="[-] endpoints to connect to")
+    listen: list[str] = Field(default_factory=list, description="[-] endpoints to listen on (router: its address)")
+    multicast_scouting: bool = Field(default=False, description="[-] Zenoh multicast scouting (off: explicit endpoints only)")
+    zenoh_config: Path | None = Field(default=None, description="[-] Zenoh JSON5 config file loaded before these settings (TLS, ACL)")
+
+    @field_validator("robot_id")
+    @classmethod
+    def _robot_id(cls, value: str) -> str:
+        from .keys import check_robot_id
+
+        return check_robot_id(value)
+
+    def key(self, stream: Stream | str) -> str:
+        """The full key of ``stream`` for this robot."""
+        return key(self.robot_id, stream)
+
+
+def bus_settings_from_env(**overrides: object) -> BusSettings:
+    """Bus settings from ``ACTIVEVITAL_ROBOT_ID``, ``ACTIVEVITAL_CONNECT`` (comma-separated),
+    ``ACTIVEVITAL_MODE``, ``ACTIVEVITAL_LISTEN`` and ``ACTIVEVITAL_ZENOH_CONFIG``, then ``overrides``."""
+    values: dict[str, object] = {}
+    env = os.environ
+    if env.get("ACTIVEVITAL_ROBOT_ID"):
+        values["robot_id"] = env["ACTIVEVITAL_ROBOT_ID"]
+    if env.get("ACTIVEVITAL_CONNECT"):
+        values["connect"] = [e.strip() for e in env["ACTIVEVITAL_CONNECT"].split(",") if e.strip()]
+    if env.get("ACTIVEVITAL_LISTEN"):
+        values["listen"] = [e.strip() for e in env["ACTIVEVITAL_LISTEN"].split(",") if e.strip()]
+    if env.get("ACTIVEVITAL_MODE"):
+        values["mode"] = env["ACTIVEVITAL_MODE"]
+    if env.get("ACTIVEVITAL_ZENOH_CONFIG"):
+        values["zenoh_config"] = env["ACTIVEVITAL_ZENOH_CONFIG"]
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    try:
+        return BusSettings(**values)  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise ConfigError(f"bus settings: {exc}") from None
+
+
+def zenoh_config(settings: BusSettings):  # -> zenoh.Config
+    """A finished ``zenoh.Config`` for ``settings``."""
+    import zenoh
+
+    if settings.zenoh_config is not None:
+        path = Path(settings.zenoh_config)
+        if not path.is_file():
+            raise ConfigError(f"{path}: Zenoh configuration file not found")
+        try:
+            config = zenoh.Config.from_file(str(path))
+        except Exception as exc:  # zenoh raises its own ZError with a readable message
+            raise ConfigError(f"{path}: not a valid Zenoh configuration: {exc}") from None
+    else:
+        config = zenoh.Config()
+    config.insert_json5("mode", json.dumps(settings.mode))
+    config.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
+    config.insert_json5("connect/endpoints", json.dumps(settings.connect if settings.mode != "router" else []))
+    config.insert_json5("listen/endpoints", json.dumps(settings.listen))
+    if settings.mode == "client":
+        # Keep retrying the router forever instead of failing at start: systemd may start us first.
+        config.insert_json5("connect/timeout_ms", json.dumps({"client": -1}))
+    return config
+
+
+def open_session(settings: BusSettings):  # -> zenoh.Session
+    """Open a Zenoh session; the caller closes it in ``finally`` (see :func:`session`)."""
+    import zenoh
+
+    try:
+        return zenoh.open(zenoh_config(settings))
+    except ConfigError:
+        raise
+    except Exception as exc:
+        raise BusError(f"cannot open a Zenoh session ({settings.mode} to {settings.connect}): {exc}") from None
+
+
+@contextmanager
+def session(settings: BusSettings) -> Iterator[object]:
+    """A Zenoh session closed on exit, whatever happens (a live Python callback would hang the exit)."""
+    s = open_session(settings)
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+class Publisher:
+    """Typed publisher: encodes each message with the codec and puts it on one key."""
+
+    def __init__(self, zsession, full_key: str, cls: type[Message], drop_when_congested: bool = False) -> None:
+        import zenoh
+
+        self.key = full_key
+        self.cls = cls
+        # Measurements that must not be lost block; images (which a newer one replaces) are dropped
+        # under congestion so that a slow subscriber never stalls capture.
+        congestion = zenoh.CongestionControl.DROP if drop_when_congested else zenoh.CongestionControl.BLOCK
+        self._pub = zsession.declare_publisher(
+            full_key, congestion_control=congestion, reliability=zenoh.Reliability.RELIABLE
+        )
+        self.published = 0
+
+    def put(self, message: Message) -> None:
+        """Encode and publish ``message`` (it must be of this publisher's class)."""
+        if type(message) is not self.cls:
+            raise TypeError(f"{self.key} carries {self.cls.__name__}, not {type(message).__name__}")
+        self._pub.put(codec.encode(message))
+        self.published += 1
+
+    def undeclare(self) -> None:
+        self._pub.undeclare()
+
+
+class RejectLog:
+    """Counts rejected samples per key and logs at most one line per key per interval."""
+
+    def __init__(self, interval_s: float = 10.0) -> None:
+        self.interval_s = interval_s
+        self.counts: dict[str, int] = {}
+        self.last_error: str | None = None
+        self._last_logged: dict[str, float] = {}
+        self._lock = threading.Lock()
+
+    def reject(self, full_key: str, error: Exception) -> None:
+        with self._lock:
+            self.counts[full_key] = self.counts.get(full_key, 0) + 1
+            self.last_error = f"{full_key}: {error}"
+            now = time.monotonic()
+            if now - self._last_logged.get(full_key, -1e9) >= self.interval_s:
+                self._last_logged[full_key] = now
+                log.warning("rejected a sample on %s (%d so far): %s", full_key, self.counts[full_key], error)
+
+    @property
+    def total(self) -> int:
+        with self._lock:
+            return sum(self.counts.values())
+
+
+def subscribe(
+    zsession,
+    full_key: str,
+    cls: type[M],
+    on_message: Callable[[str, M], None],
+    rejects: RejectLog | None = None,
+):
+    """Subscribe to ``full_key`` (may be a key expression) and call ``on_message(key, msg)`` for every
+    sample that decodes and validates as ``cls``. Samples that do not are counted in ``rejects`` and
+    dropped; nothing a sender puts on the bus can raise out of the callback."""
+
+    def callback(sample) -> None:
+        sample_key = str(sample.key_expr)
+        try:
+            message = codec.decode(sample.payload.to_bytes(), cls)
+        except DecodeError as exc:
+            if rejects is not None:
+                rejects.reject(sample_key, exc)
+            return
+        try:
+            on_message(sample_key, message)
+        except Exception as exc:  # the one bad-input boundary: a handler bug must not kill the zenoh thread
+            log.exception("handler for %s failed", sample_key)
+            if rejects is not None:
+                rejects.reject(sample_key, exc)
+
+    return zsession.declare_subscriber(full_key, callback)
+
+
+def get(zsession, selector: str, cls: type[M], timeout_s: float = 2.0, payload: bytes | None = None) -> list[M]:
+    """Query ``selector`` and return every reply that decodes as ``cls`` (error replies raise BusError)."""
+    replies = zsession.get(selector, timeout=timeout_s, payload=payload)
+    messages: list[M] = []
+    for reply in replies:
+        if reply.ok is None:
+            raise BusError(f"query {selector} failed: {reply.err.payload.to_string()}")
+        messages.append(codec.decode(reply.ok.payload.to_bytes(), cls))
+    return messages

@@ -1,0 +1,189 @@
+"""The service shell every ActiveVital process runs in.
+
+A service is a function ``body(ctx)`` that declares its publishers and subscriptions on ``ctx`` and then
+loops until ``ctx.stop`` is set. :func:`run_service` does everything around it, the same way for every
+service: signal handlers for SIGINT and SIGTERM, the Zenoh session, a liveliness token, the
+``{service}/status`` queryable, counting and dropping bad samples, and closing the session in
+``finally`` (a Python callback still declared at exit would hang the interpreter).
+
+Subscriptions deliver into one inbox that the body drains on its own thread (``ctx.poll``), so the
+service logic runs single-threaded and needs no locks.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import signal
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+from . import codec
+from .bus import BusSettings, Publisher, RejectLog, open_session, subscribe
+from .errors import ActiveVitalError
+from .keys import Stream, liveliness_key, status_key
+from .messages import Header, Message, Status
+
+log = logging.getLogger(__name__)
+
+M = TypeVar("M", bound=Message)
+
+INBOX_CAPACITY = 20_000
+
+
+class ServiceContext:
+    """What a service body sees: its session, typed declarations, counters and the stop event."""
+
+    def __init__(self, name: str, bus: BusSettings, zsession: Any, stop: threading.Event) -> None:
+        self.name = name
+        self.bus = bus
+        self.session = zsession
+        self.stop = stop
+        self.counters: dict[str, int] = {}
+        self.detail: dict[str, str] = {}
+        self.rejects = RejectLog()
+        self.state = "starting"
+        self.last_error: str | None = None
+        self.started = time.monotonic()
+        self._inbox: queue.Queue[tuple[str, str, Message]] = queue.Queue(maxsize=INBOX_CAPACITY)
+        self._declared: list[Any] = []
+        self._lock = threading.Lock()
+
+    # -- declarations ------------------------------------------------------------------------------
+    def publisher(self, stream: Stream | str, cls: type[Message], drop_when_congested: bool = False) -> Publisher:
+        """A typed publisher on this robot's ``stream``."""
+        pub = Publisher(self.session, self.bus.key(stream), cls, drop_when_congested)
+        self._declared.append(pub)
+        return pub
+
+    def subscribe(self, stream: Stream | str, cls: type[Message], key_expr: str | None = None) -> None:
+        """Deliver every valid ``cls`` sample of ``stream`` to the inbox (see :meth:`poll`)."""
+        tag = stream.value if isinstance(stream, Stream) else stream
+        full_key = key_expr or self.bus.key(stream)
+
+        def deliver(sample_key: str, message: Message) -> None:
+            try:
+                self._inbox.put_nowait((tag, sample_key, message))
+            except queue.Full:
+                self.count("inbox_dropped")
+
+        self._declared.append(subscribe(self.session, full_key, cls, deliver, self.rejects))
+
+    def queryable(self, stream: Stream | str, answer: Callable[[str], list[Message]]) -> None:
+        """Answer queries on ``stream`` with ``answer(parameters)``; errors become error replies."""
+        full_key = self.bus.key(stream)
+
+        def handler(query) -> None:
+            try:
+                for message in answer(str(query.parameters)):
+                    query.reply(full_key, codec.encode(message))
+            except Exception as exc:  # the query boundary: a bad query must not kill the service
+                self.rejects.reject(full_key, exc)
+                query.reply_err(str(exc))
+
+        self._declared.append(self.session.declare_queryable(full_key, handler))
+
+    # -- the loop ----------------------------------------------------------------------------------
+    def poll(self, timeout_s: float = 0.05) -> list[tuple[str, str, Message]]:
+        """Every message waiting in the inbox (after waiting up to ``timeout_s`` for the first)."""
+        items: list[tuple[str, str, Message]] = []
+        try:
+            items.append(self._inbox.get(timeout=timeout_s))
+        except queue.Empty:
+            return items
+        while True:
+            try:
+                items.append(self._inbox.get_nowait())
+            except queue.Empty:
+                return items
+
+    def count(self, counter: str, n: int = 1) -> None:
+        with self._lock:
+            self.counters[counter] = self.counters.get(counter, 0) + n
+
+    def status(self, stamp_ns: int = 0) -> Status:
+        """The service's current :class:`Status`."""
+        with self._lock:
+            counters = dict(self.counters)
+        for k, n in self.rejects.counts.items():
+            counters[f"rejected:{k.rsplit('/', 2)[-2]}/{k.rsplit('/', 1)[-1]}"] = n
+        counters["rejected"] = self.rejects.total
+        return Status(
+            header=Header(stamp_ns=stamp_ns),
+            service=self.name,
+            state=self.state,  # type: ignore[arg-type]
+            uptime_s=time.monotonic() - self.started,
+            counters=counters,
+            last_error=self.last_error or self.rejects.last_error,
+            detail=dict(self.detail),
+        )
+
+    def close(self) -> None:
+        for declared in reversed(self._declared):
+            try:
+                declared.undeclare()
+            except Exception:  # already gone with a dead session: nothing left to release
+                log.debug("undeclare failed", exc_info=True)
+        self._declared.clear()
+
+
+def install_stop_handlers(stop: threading.Event) -> None:
+    """SIGINT and SIGTERM set ``stop`` (a background process of a non-interactive shell ignores
+    SIGINT; SIGTERM is what systemd and the demo send)."""
+
+    def handler(signum, frame) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
+def run_service(name: str, bus: BusSettings, body: Callable[[ServiceContext], None]) -> int:
+    """Run ``body`` as service ``name`` until SIGINT/SIGTERM; returns the process exit code."""
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    zsession = open_session(bus)
+    ctx = ServiceContext(name, bus, zsession, stop)
+    token = None
+    try:
+        token = zsession.liveliness().declare_token(liveliness_key(bus.robot_id, name))
+
+        def answer_status(_: str) -> list[Message]:
+            return [ctx.status(time.time_ns())]
+
+        ctx._declared.append(
+            zsession.declare_queryable(status_key(bus.robot_id, name), _status_handler(ctx, answer_status))
+        )
+        ctx.state = "running"
+        log.info("%s running as %s on %s", name, bus.mode, bus.connect or bus.listen)
+        body(ctx)
+        return 0
+    except ActiveVitalError as exc:
+        ctx.state = "error"
+        log.error("%s: %s", name, exc)
+        return 2
+    finally:
+        ctx.state = "stopping"
+        ctx.close()
+        if token is not None:
+            try:
+                token.undeclare()
+            except Exception:
+                log.debug("liveliness token already gone", exc_info=True)
+        zsession.close()
+        log.info("%s stopped", name)
+
+
+def _status_handler(ctx: ServiceContext, answer: Callable[[str], list[Message]]):
+    full_key = status_key(ctx.bus.robot_id, ctx.name)
+
+    def handler(query) -> None:
+        try:
+            for message in answer(str(query.parameters)):
+                query.reply(full_key, codec.encode(message))
+        except Exception as exc:
+            query.reply_err(str(exc))
+
+    return handler

@@ -1,0 +1,269 @@
+"""Offline evaluation of a recording: the same vitals code as the live service, scored by the paper's protocol.
+
+``evaluate_recording`` re-runs :class:`~activevital.services.vitals.pipeline.VitalsPipeline` over the
+recorded ``radar/config``, ``radar/frames``, ``vision/chest`` and ``controller/status``, compares the
+estimates with the ``vitals/estimate`` samples recorded live (replay is deterministic because all
+time comes from stamps), and scores them against ``sim/truth`` when the recording has it, against a
+reference CSV when one is given, or reports the estimates alone.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from activevital.common.errors import ConfigError, RecordingError
+from activevital.common.keys import stream_of
+from activevital.common.messages import (
+    ArmState,
+    ChestAnchor,
+    ControllerState,
+    ControllerStatus,
+    Message,
+    RadarConfig,
+    RadarFrame,
+    SimTruth,
+    VitalsEstimate,
+)
+from activevital.common.recording import read_recording
+
+D_REF_DEFAULT_M = 0.8
+
+
+@dataclass
+class Run:
+    """The messages of one recording that evaluation needs, in log order per stream."""
+
+    path: Path
+    robot_id: str = ""
+    configs: list[RadarConfig] = field(default_factory=list)
+    frames: list[RadarFrame] = field(default_factory=list)
+    anchors: list[ChestAnchor] = field(default_factory=list)
+    statuses: list[ControllerStatus] = field(default_factory=list)
+    arm_states: list[ArmState] = field(default_factory=list)
+    truths: list[SimTruth] = field(default_factory=list)
+    estimates: list[VitalsEstimate] = field(default_factory=list)
+    order: list[tuple[str, Message]] = field(default_factory=list)
+
+
+_WANTED = {
+    "radar/config": "configs",
+    "radar/frames": "frames",
+    "vision/chest": "anchors",
+    "controller/status": "statuses",
+    "arm/state": "arm_states",
+    "sim/truth": "truths",
+    "vitals/estimate": "estimates",
+}
+
+
+def load_run(path: str | Path, robot_id: str | None = None) -> Run:
+    """Read the streams evaluation needs from a recording (one robot: the first one seen, or ``robot_id``)."""
+    run = Run(Path(path))
+    for recorded in read_recording(path, ["activevital/*/" + s for s in _WANTED] + ["activevital/*/radar/frames"]):
+        robot = recorded.key.split("/")[1]
+        if robot_id is not None and robot != robot_id:
+            continue
+        if not run.robot_id:
+            run.robot_id = robot
+        elif robot != run.robot_id:
+            continue
+        stream = stream_of(robot, recorded.key)
+        attr = _WANTED.get(stream)
+        if attr is None:
+            continue
+        message = recorded.decode()
+        getattr(run, attr).append(message)
+        if stream in ("radar/config", "radar/frames", "vision/chest", "controller/status"):
+            run.order.append((stream, message))
+    if not run.frames:
+        raise RecordingError(f"{path}: no radar/frames in the recording")
+    return run
+
+
+def recompute(run: Run, algorithm: str | None = None, window_s: float | None = None) -> list[VitalsEstimate]:
+    """The estimates the vitals service would publish for this recording."""
+    from activevital.services.vitals.pipeline import VitalsPipeline, VitalsSettings
+
+    settings: dict[str, Any] = {}
+    if algorithm is not None:
+        settings["algorithm"] = algorithm
+    elif run.estimates:
+        settings["algorithm"] = run.estimates[0].algorithm
+    if window_s is not None:
+        settings["window_s"] = window_s
+    pipeline = VitalsPipeline(VitalsSettings(**settings))
+    estimates: list[VitalsEstimate] = []
+    configured = False
+    for stream, message in run.order:
+        if stream == "radar/config":
+            pipeline.set_config(message)  # type: ignore[arg-type]
+            configured = True
+        elif stream == "radar/frames":
+            if configured:
+                estimates.extend(e for e, _ in pipeline.push_frame(message))  # type: ignore[arg-type]
+        elif stream == "vision/chest":
+            pipeline.push_anchor(message)  # type: ignore[arg-type]
+        else:
+            pipeline.push_controller_status(message)  # type: ignore[arg-type]
+    if not estimates:
+        estimates.extend(e for e, _ in pipeline.flush())
+    return estimates
+
+
+def compare_with_live(recomputed: list[VitalsEstimate], live: list[VitalsEstimate]) -> dict[str, Any]:
+    """How the recomputed estimates compare with those recorded live (same windows, same numbers)."""
+    fields = ("window_start_ns", "window_end_ns", "hr_bpm", "br_bpm", "breath_peak_times_ns", "range_bin", "hr_valid", "br_valid")
+    live_by_end = {e.window_end_ns: e for e in live}
+    same = sum(
+        1
+        for e in recomputed
+        if e.window_end_ns in live_by_end and all(getattr(e, f) == getattr(live_by_end[e.window_end_ns], f) for f in fields)
+    )
+    return {"live_windows": len(live), "recomputed_windows": len(recomputed), "identical_windows": same, "identical": same == len(live) == len(recomputed)}
+
+
+def score_run(run: Run, estimates: list[VitalsEstimate] | None = None) -> dict[str, Any]:
+    """The paper's metrics of ``estimates`` (default: the recorded live ones) against the recorded truth."""
+    from activevital.evaluation.protocol import evaluate, estimates_only
+
+    chosen = run.estimates if estimates is None else estimates
+    if not run.truths:
+        return estimates_only(chosen)
+    return evaluate(chosen, run.truths)
+
+
+def _nearest(states: list[ArmState], stamp_ns: int) -> ArmState | None:
+    if not states:
+        return None
+    stamps = np.fromiter((s.header.stamp_ns for s in states), dtype=np.int64, count=len(states))
+    i = int(np.clip(np.searchsorted(stamps, stamp_ns), 0, len(states) - 1))
+    if i > 0 and abs(stamps[i - 1] - stamp_ns) < abs(stamps[i] - stamp_ns):
+        i -= 1
+    return states[i]
+
+
+def geometry_errors(truth: SimTruth, arm: ArmState, d_ref_m: float) -> dict[str, float]:
+    """Exact lateral, vertical and depth error of the radar against the true chest point, in the mount frame.
+
+    Lateral and vertical are the chest point's offsets across the boresight (left and up positive),
+    depth is its distance along the boresight minus ``d_ref_m``; incidence is the simulator's own.
+    """
+    cy, sy = math.cos(arm.yaw_rad), math.sin(arm.yaw_rad)
+    cp, sp = math.cos(arm.pitch_rad), math.sin(arm.pitch_rad)
+    forward = np.array([cp * cy, cp * sy, -sp])
+    left = np.array([-sy, cy, 0.0])
+    up = np.cross(forward, left)
+    offset = np.asarray(truth.chest_point_m) - np.asarray(arm.position_m)
+    return {
+        "lateral_error_m": float(offset @ left),
+        "vertical_error_m": float(offset @ up),
+        "depth_error_m": float(offset @ forward - d_ref_m),
+        "incidence_deg": float(truth.incidence_deg),
+    }
+
+
+def alignment_summary(run: Run, d_ref_m: float = D_REF_DEFAULT_M, final_window_s: float = 2.0) -> dict[str, Any]:
+    """The demo's ``alignment`` block: did the controller reach hold, how fast, and the final exact errors."""
+    first_anchor = next((a.header.stamp_ns for a in run.anchors if a.valid), None)
+    first_hold = next((s.header.stamp_ns for s in run.statuses if s.state == ControllerState.HOLD), None)
+    time_to_align = None
+    if first_anchor is not None and first_hold is not None and first_hold >= first_anchor:
+        time_to_align = (first_hold - first_anchor) / 1e9
+    last = run.statuses[-1] if run.statuses else None
+    result: dict[str, Any] = {
+        "aligned": bool(last is not None and last.aligned),
+        "final_state": last.state.value if last is not None else None,
+        "time_to_align_s": time_to_align,
+        "lateral_error_m": None,
+        "vertical_error_m": None,
+        "depth_error_m": None,
+        "incidence_deg": None,
+        "d_ref_m": d_ref_m,
+    }
+    if run.truths and run.arm_states:
+        end = run.truths[-1].header.stamp_ns
+        tail = [t for t in run.truths if t.header.stamp_ns >= end - int(final_window_s * 1e9)]
+        rows = []
+        for truth in tail:
+            arm = _nearest(run.arm_states, truth.header.stamp_ns)
+            if arm is not None:
+                rows.append(geometry_errors(truth, arm, d_ref_m))
+        if rows:
+            for name in ("lateral_error_m", "vertical_error_m", "depth_error_m", "incidence_deg"):
+                result[name] = float(np.mean([r[name] for r in rows]))
+    return result
+
+
+def read_reference_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A reference CSV of ``time_s,value`` rows (a header row is allowed) as two arrays."""
+    if not path.is_file():
+        raise ConfigError(f"{path}: reference file not found")
+    times, values = [], []
+    with open(path, newline="") as f:
+        for line_no, row in enumerate(csv.reader(f), start=1):
+            if not row or row[0].strip().startswith("#"):
+                continue
+            try:
+                t, v = float(row[0]), float(row[1])
+            except (ValueError, IndexError):
+                if line_no == 1:
+                    continue
+                raise ConfigError(f"{path}:{line_no}: expected 'time_s,value', got {row!r}") from None
+            if not (math.isfinite(t) and math.isfinite(v)):
+                raise ConfigError(f"{path}:{line_no}: time and value must be finite numbers")
+            times.append(t)
+            values.append(v)
+    if len(times) < 1:
+        raise ConfigError(f"{path}: no reference rows")
+    return np.asarray(times), np.asarray(values)
+
+
+def evaluate_recording(
+    path: str | Path,
+    algorithm: str | None = None,
+    reference: Path | None = None,
+    reference_kind: str = "br",
+    window_s: float | None = None,
+) -> dict[str, Any]:
+    """Recompute the vitals of a recording and score them (truth, reference CSV or estimates alone)."""
+    from activevital.evaluation.protocol import estimates_only, evaluate_against_reference
+
+    run = load_run(path)
+    if window_s is None and run.frames:
+        span = (run.frames[-1].header.stamp_ns - run.frames[0].header.stamp_ns) / 1e9
+        if span < 20.0:
+            window_s = span  # a short real capture: one whole-record window
+    estimates = recompute(run, algorithm, window_s)
+    chosen = algorithm or (run.estimates[0].algorithm if run.estimates else "activevital")
+    report: dict[str, Any] = {"recording": str(path), "algorithm": chosen, "windows": len(estimates)}
+    if run.truths:
+        report.update(score_run(run, estimates))
+    elif reference is not None:
+        times, values = read_reference_csv(reference)
+        report.update(evaluate_against_reference(estimates, times, values, reference_kind))  # type: ignore[arg-type]
+    else:
+        report.update(estimates_only(estimates))
+    if run.estimates:
+        report["replay"] = compare_with_live(estimates, run.estimates) if algorithm in (None, run.estimates[0].algorithm) else None
+    if run.statuses:
+        report["alignment"] = alignment_summary(run)
+    return report
+
+
+def print_report(report: dict[str, Any]) -> None:
+    """A readable rendering of :func:`evaluate_recording`'s report."""
+    for k, v in report.items():
+        if isinstance(v, float):
+            print(f"{k:22s} {v:.3f}")
+        elif isinstance(v, dict):
+            print(f"{k}:")
+            for kk, vv in v.items():
+                print(f"  {kk:20s} {vv:.3f}" if isinstance(vv, float) else f"  {kk:20s} {vv}")
+        else:
+            print(f"{k:22s} {v}")

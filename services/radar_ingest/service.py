@@ -1,0 +1,225 @@
+"""``activevital radar-ingest``: one radar source onto ``radar/config`` and ``radar/frames``.
+
+Drivers: ``sim`` (the simulator; it also owns the simulated clock and publishes ``sim/truth``),
+``dca1000`` (TI raw ADC over UDP), ``infineon`` (BGT60TR13C through Infineon's SDK) and ``file``
+(a DCA1000 ``.bin`` or an Infineon recording folder, paced at its frame rate).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from activevital.common.bus import BusSettings
+from activevital.common.keys import Stream
+from activevital.common.messages import Header, Message, RadarConfig, RadarFrame, SimTruth
+from activevital.common.service import ServiceContext, run_service
+
+log = logging.getLogger(__name__)
+
+
+class RadarIngestSettings(BaseModel):
+    """Settings of the radar ingest service."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    bus: BusSettings = Field(default_factory=BusSettings)
+    driver: Literal["sim", "dca1000", "infineon", "file"] = Field(default="sim", description="[enum] radar source")
+    radar_id: str = Field(default="radar0", description="[-] name of this radar")
+    scenario: str = Field(default="aligned", description="[-] sim: built-in scenario name or JSON file")
+    seed: int | None = Field(default=None, description="[-] sim: override the scenario's seed")
+    duration_s: float | None = Field(default=None, gt=0, description="[s] sim: override the scenario's duration")
+    speed: float = Field(default=1.0, gt=0, le=1000, description="[-] sim: simulated seconds per wall second")
+    truth_rate_hz: float = Field(default=10.0, gt=0, description="[Hz] sim: sim/truth rate")
+    cfg: Path | None = Field(default=None, description="[-] dca1000/file: TI mmWave .cfg file")
+    device: str = Field(default="xwr68xx", description="[-] dca1000/file: TI device family")
+    host: str = Field(default="192.168.33.30", description="[-] dca1000: address the capture card sends to")
+    data_port: int = Field(default=4098, description="[-] dca1000: UDP data port")
+    config_port: int = Field(default=4096, description="[-] dca1000: UDP configuration port")
+    path: Path | None = Field(default=None, description="[-] file: recording to stream")
+
+
+class _Pub:
+    """The radar's publishers and the config it last announced."""
+
+    def __init__(self, ctx: ServiceContext, config: RadarConfig) -> None:
+        self.config = config
+        self.frames = ctx.publisher(Stream.RADAR_FRAMES, RadarFrame)
+        self.config_pub = ctx.publisher(Stream.RADAR_CONFIG, RadarConfig)
+
+        def answer(_: str) -> list[Message]:
+            return [self.config]
+
+        ctx.queryable(Stream.RADAR_CONFIG, answer)
+        self.config_pub.put(config)
+        ctx.detail["config_id"] = config.config_id()
+
+
+def main(settings: RadarIngestSettings) -> int:
+    """Run the radar ingest service until SIGINT/SIGTERM."""
+    drivers = {"sim": _run_sim, "dca1000": _run_dca1000, "infineon": _run_infineon, "file": _run_file}
+    run = drivers[settings.driver]
+
+    def body(ctx: ServiceContext) -> None:
+        ctx.detail["driver"] = settings.driver
+        run(ctx, settings)
+
+    return run_service("radar_ingest", settings.bus, body)
+
+
+def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
+    from activevital.common.messages import ArmState
+    from activevital.common.simclock import make_clock, sensor_time_s, serve_clock, wall_time_ns
+    from activevital.sim.geometry import Pose
+    from activevital.sim.radar import RadarSimulator
+    from activevital.sim.scenario import load_scenario
+    from activevital.sim.world import World
+
+    scenario = load_scenario(settings.scenario)
+    updates = {k: v for k, v in {"seed": settings.seed, "duration_s": settings.duration_s}.items() if v is not None}
+    if updates:
+        scenario = scenario.model_copy(update=updates)
+    world = World(scenario)
+    radar = RadarSimulator(scenario, world)
+    config = radar.config.model_copy(update={"radar_id": settings.radar_id})
+    pub = _Pub(ctx, config)
+    truth_pub = ctx.publisher(Stream.SIM_TRUTH, SimTruth)
+    ctx.subscribe(Stream.ARM_STATE, ArmState)
+    clock = make_clock(scenario.name, scenario.model_dump_json(), scenario.duration_s, settings.speed)
+    serve_clock(ctx, clock)
+    ctx.detail["scenario"] = scenario.name
+    ctx.detail["seed"] = str(scenario.seed)
+
+    start = scenario.arm.start_position_m
+    pose = Pose(tuple(start), yaw_rad=_deg(scenario.arm.start_yaw_deg), pitch_rad=_deg(getattr(scenario.arm, "start_pitch_deg", 0.0)))
+    period = config.frame_period_s
+    n_frames = int(scenario.duration_s / period)
+    truth_period = 1.0 / settings.truth_rate_hz
+    next_truth = 0.0
+    last_truth_t = -1e-9
+    config_id = config.config_id()
+    frame_index = 0
+    truth_seq = 0
+    while not ctx.stop.is_set() and frame_index < n_frames:
+        t = frame_index * period
+        delay = (wall_time_ns(clock, t) - _now_ns()) / 1e9
+        if delay > 0 and ctx.stop.wait(delay):
+            break
+        # The radar sees the arm where it last reported itself: the closed loop runs live, as on a robot.
+        for _, _, message in ctx.poll(0.0):
+            state: ArmState = message  # type: ignore[assignment]
+            pose = Pose(tuple(state.position_m), yaw_rad=state.yaw_rad, pitch_rad=state.pitch_rad)
+        adc = radar.frame(frame_index, t, pose)
+        stamp = int(round(t * 1e9))
+        pub.frames.put(
+            RadarFrame(
+                header=Header(stamp_ns=stamp, frame_id="radar", seq=frame_index),
+                radar_id=settings.radar_id,
+                config_id=config_id,
+                frame_index=frame_index,
+                adc=adc,
+            )
+        )
+        ctx.count("frames")
+        while next_truth <= t + 1e-12:
+            truth = world.truth(next_truth, pose)
+            peaks, beats = world.events_between(last_truth_t, next_truth)
+            truth_pub.put(
+                SimTruth(
+                    header=Header(stamp_ns=int(round(next_truth * 1e9)), frame_id="base", seq=truth_seq),
+                    scenario=scenario.name,
+                    seed=scenario.seed,
+                    br_bpm=truth.br_bpm,
+                    hr_bpm=truth.hr_bpm,
+                    breath_peak_times_ns=[int(round(p * 1e9)) for p in peaks],
+                    beat_times_ns=[int(round(b * 1e9)) for b in beats],
+                    chest_point_m=tuple(float(x) for x in truth.chest_point_m),
+                    chest_normal=tuple(float(x) for x in truth.chest_normal),
+                    radar_position_m=tuple(float(x) for x in pose.position_m),
+                    range_m=truth.range_m,
+                    incidence_deg=truth.incidence_deg,
+                    off_axis_deg=truth.off_axis_deg,
+                    body_moving=truth.body_moving,
+                )
+            )
+            truth_seq += 1
+            last_truth_t = next_truth
+            next_truth += truth_period
+        frame_index += 1
+        ctx.detail["sensor_time_s"] = f"{sensor_time_s(clock):.2f}"
+    ctx.detail["finished"] = "true"
+    ctx.stop.wait()
+
+
+def _deg(value: float) -> float:
+    import math
+
+    return math.radians(value)
+
+
+def _now_ns() -> int:
+    import time
+
+    return time.time_ns()
+
+
+def _stream_frames(ctx: ServiceContext, config: RadarConfig, frames, paced: bool) -> None:
+    import time
+
+    pub = _Pub(ctx, config)
+    t_wall0 = time.monotonic()
+    t_stamp0: int | None = None
+    for frame in frames:
+        if ctx.stop.is_set():
+            return
+        if paced:
+            t_stamp0 = frame.header.stamp_ns if t_stamp0 is None else t_stamp0
+            due = t_wall0 + (frame.header.stamp_ns - t_stamp0) / 1e9
+            delay = due - time.monotonic()
+            if delay > 0 and ctx.stop.wait(delay):
+                return
+        pub.frames.put(frame.model_copy(update={"radar_id": ctx.detail.get("radar_id", frame.radar_id)}))
+        ctx.count("frames")
+        if frame.flags:
+            ctx.count("flagged_frames")
+
+
+def _run_dca1000(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
+    from activevital.common.errors import ConfigError
+    from activevital.services.radar_ingest.drivers.dca1000 import Dca1000Receiver
+    from activevital.services.radar_ingest.drivers.ti_cfg import parse_ti_cfg, radar_config_from_cfg
+
+    if settings.cfg is None:
+        raise ConfigError("radar-ingest --driver dca1000 needs --cfg FILE (the TI mmWave .cfg the radar runs)")
+    cfg = parse_ti_cfg(settings.cfg.read_text(), source=str(settings.cfg))
+    config = radar_config_from_cfg(cfg, settings.device).model_copy(update={"radar_id": settings.radar_id})
+    with Dca1000Receiver(cfg, settings.device, host=settings.host, data_port=settings.data_port, config_port=settings.config_port) as receiver:
+        ctx.detail["radar_id"] = settings.radar_id
+        _stream_frames(ctx, config, receiver.frames(stop=ctx.stop), paced=False)
+        for name, value in receiver.counters.items():
+            ctx.counters[f"dca1000_{name}"] = value
+
+
+def _run_infineon(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
+    from activevital.services.radar_ingest.drivers.infineon import InfineonLive
+
+    with InfineonLive() as radar:
+        ctx.detail["radar_id"] = settings.radar_id
+        config = radar.config.model_copy(update={"radar_id": settings.radar_id})
+        _stream_frames(ctx, config, radar.frames(stop=ctx.stop), paced=False)
+
+
+def _run_file(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
+    from activevital.common.errors import ConfigError
+    from activevital.services.radar_ingest.drivers.importers import import_source
+
+    if settings.path is None:
+        raise ConfigError("radar-ingest --driver file needs --path (a DCA1000 .bin or an Infineon folder)")
+    kind = "dca1000" if settings.path.suffix == ".bin" else "infineon"
+    config, frames = import_source(kind, settings.path, cfg_path=settings.cfg, device=settings.device)
+    ctx.detail["radar_id"] = settings.radar_id
+    _stream_frames(ctx, config.model_copy(update={"radar_id": settings.radar_id}), frames, paced=True)
+    ctx.stop.wait()

@@ -1,0 +1,201 @@
+"""``activevital camera``: an RGB-D camera onto ``camera/info``, ``camera/color`` and ``camera/depth``.
+
+Runs where the camera is plugged in. Capture runs on its own thread into a drop-oldest queue; the
+publisher thread encodes (JPEG colour, lossless 16-bit PNG or zstd depth) and publishes, so a slow
+network or subscriber never stalls capture: the oldest frame is dropped and counted instead.
+Drivers: ``sim`` (rendered from the simulated world at the arm's pose), ``realsense``, ``opencv``
+(a V4L2 device or a video file, depth from a folder of frames) and ``replay`` (camera keys of a recording).
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from activevital.common.bus import BusSettings
+from activevital.common.keys import Stream
+from activevital.common.messages import ArmState, CameraInfo, Header, Image
+from activevital.common.service import ServiceContext, run_service
+from activevital.services.vision.imaging import DropOldestQueue, encode_color, encode_depth
+
+
+class CameraSettings(BaseModel):
+    """Settings of the camera publisher."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    bus: BusSettings = Field(default_factory=BusSettings)
+    driver: Literal["sim", "realsense", "opencv", "replay"] = Field(default="sim", description="[enum] camera source")
+    fps: float = Field(default=15.0, gt=0, le=120, description="[Hz] frame rate (sensor time for sim)")
+    width: int = Field(default=640, gt=0, description="[px] requested width (realsense, opencv)")
+    height: int = Field(default=480, gt=0, description="[px] requested height (realsense, opencv)")
+    jpeg_quality: int = Field(default=85, ge=1, le=100, description="[-] JPEG quality of camera/color")
+    depth_codec: Literal["png", "zstd16"] = Field(default="png", description="[enum] lossless depth codec")
+    device: str = Field(default="0", description="[-] opencv: V4L2 index or video file; realsense: serial ('' = first)")
+    depth_dir: Path | None = Field(default=None, description="[-] opencv: folder of 16-bit PNG or .npy depth frames")
+    intrinsics: Path | None = Field(default=None, description="[-] opencv: CameraInfo JSON file")
+    recording: Path | None = Field(default=None, description="[-] replay: MCAP recording")
+    queue_frames: int = Field(default=2, ge=1, le=64, description="[-] frames buffered between capture and publish")
+
+
+@dataclass
+class Capture:
+    """One captured RGB-D frame."""
+
+    stamp_ns: int
+    color_bgr: np.ndarray
+    depth: np.ndarray | None
+
+
+def main(settings: CameraSettings) -> int:
+    """Run the camera publisher until SIGINT/SIGTERM."""
+
+    def body(ctx: ServiceContext) -> None:
+        info_pub = ctx.publisher(Stream.CAMERA_INFO, CameraInfo)
+        color_pub = ctx.publisher(Stream.CAMERA_COLOR, Image, drop_when_congested=True)
+        depth_pub = ctx.publisher(Stream.CAMERA_DEPTH, Image, drop_when_congested=True)
+        frames: DropOldestQueue = DropOldestQueue(settings.queue_frames)
+        info_box: list[CameraInfo] = []
+        capture = threading.Thread(
+            target=_capture_loop, args=(ctx, settings, frames, info_box), name="capture", daemon=True
+        )
+        capture.start()
+        published_info: CameraInfo | None = None
+        seq = 0
+        while not ctx.stop.is_set():
+            item = frames.get(timeout=0.1)
+            if item is None:
+                continue
+            info = info_box[-1]
+            if published_info is None or info != published_info:
+                info_pub.put(info.model_copy(update={"header": Header(stamp_ns=item.stamp_ns, frame_id="camera_optical")}))
+                published_info = info
+            header = Header(stamp_ns=item.stamp_ns, frame_id="camera_optical", seq=seq)
+            encoding, data = encode_color(item.color_bgr, settings.jpeg_quality)
+            h, w = item.color_bgr.shape[:2]
+            color_pub.put(Image(header=header, encoding=encoding, width=w, height=h, data=data))
+            if item.depth is not None:
+                encoding, data = encode_depth(item.depth, settings.depth_codec)
+                depth_pub.put(Image(header=header, encoding=encoding, width=w, height=h, data=data))
+            seq += 1
+            ctx.count("published")
+            ctx.counters["dropped"] = frames.dropped
+        capture.join(timeout=2.0)
+
+    return run_service("camera", settings.bus, body)
+
+
+def _capture_loop(ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list) -> None:
+    try:
+        if settings.driver == "sim":
+            _capture_sim(ctx, settings, frames, info_box)
+        else:
+            _capture_device(ctx, settings, frames, info_box)
+    except Exception as exc:  # a dead camera must be visible in status, and end the service
+        ctx.last_error = f"capture: {exc}"
+        ctx.state = "error"
+        ctx.stop.set()
+
+
+def _capture_sim(ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list) -> None:
+    from activevital.common.simclock import sensor_time_s, wait_for_clock, wall_time_ns
+    from activevital.sim.camera import CameraSimulator
+    from activevital.sim.geometry import Pose
+    from activevital.sim.scenario import Scenario
+
+    arm_states: list[ArmState] = []
+
+    def on_state(sample) -> None:
+        from activevital.common import codec
+        from activevital.common.errors import DecodeError
+
+        try:
+            arm_states[:] = [codec.decode(sample.payload.to_bytes(), ArmState)]
+        except DecodeError as exc:
+            ctx.rejects.reject(str(sample.key_expr), exc)
+
+    ctx._declared.append(ctx.session.declare_subscriber(ctx.bus.key(Stream.ARM_STATE), on_state))
+    clock = wait_for_clock(ctx)
+    if clock is None:
+        return
+    scenario = Scenario.model_validate_json(clock.scenario_json)
+    camera = CameraSimulator(scenario)
+    info_box.append(camera.camera_info())
+    start = scenario.arm.start_position_m
+    pose = Pose(tuple(start), yaw_rad=np.radians(scenario.arm.start_yaw_deg))
+    period = 1.0 / settings.fps
+    k = max(0, int(np.ceil(sensor_time_s(clock) / period)))
+    while not ctx.stop.is_set() and k * period <= clock.duration_s:
+        t = k * period
+        delay = (wall_time_ns(clock, t) - _now_ns()) / 1e9
+        if delay > 0 and ctx.stop.wait(delay):
+            return
+        if arm_states:
+            s = arm_states[-1]
+            pose = Pose(tuple(s.position_m), yaw_rad=s.yaw_rad, pitch_rad=s.pitch_rad)
+        frame = camera.render(t, pose)
+        frames.put(Capture(int(round(t * 1e9)), frame.color_bgr, frame.depth))
+        k += 1
+
+
+def _capture_device(ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list) -> None:
+    if settings.driver == "realsense":
+        from activevital.services.vision.cameras.realsense import RealSenseCamera
+
+        device = RealSenseCamera(width=settings.width, height=settings.height, fps=settings.fps, serial=settings.device or None)
+    elif settings.driver == "opencv":
+        from activevital.services.vision.cameras.opencv import OpenCvCamera
+
+        device = OpenCvCamera(settings.device, depth_dir=settings.depth_dir, intrinsics=settings.intrinsics, width=settings.width, height=settings.height, fps=settings.fps)
+    else:
+        _capture_replay(ctx, settings, frames, info_box)
+        return
+    with device:
+        info_box.append(device.info())
+        while not ctx.stop.is_set():
+            captured = device.read()
+            if captured is None:
+                break
+            frames.put(Capture(captured.stamp_ns, captured.color_bgr, captured.depth_u16))
+
+
+def _capture_replay(ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list) -> None:
+    import time
+
+    from activevital.common.errors import ConfigError
+    from activevital.common.recording import read_recording
+    from activevital.services.vision.imaging import decode_image
+
+    if settings.recording is None:
+        raise ConfigError("camera --driver replay needs --recording FILE.mcap")
+    pending: dict[int, np.ndarray] = {}
+    wall0 = log0 = None
+    for recorded in read_recording(settings.recording, ["**/camera/info", "**/camera/color", "**/camera/depth"]):
+        if ctx.stop.is_set():
+            return
+        if wall0 is None:
+            wall0, log0 = time.monotonic(), recorded.log_time_ns
+        delay = wall0 + (recorded.log_time_ns - log0) / 1e9 - time.monotonic()
+        if delay > 0 and ctx.stop.wait(delay):
+            return
+        message = recorded.decode()
+        if isinstance(message, CameraInfo):
+            info_box.append(message)
+        elif isinstance(message, Image) and info_box:
+            pixels = decode_image(message)
+            stamp = message.header.stamp_ns
+            if recorded.key.endswith("camera/color"):
+                pending[stamp] = pixels
+            elif stamp in pending:
+                frames.put(Capture(stamp, pending.pop(stamp), pixels))
+
+
+def _now_ns() -> int:
+    import time
+
+    return time.time_ns()

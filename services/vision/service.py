@@ -1,0 +1,161 @@
+"""``activevital vision``: images in, COCO keypoints and the chest anchor out.
+
+Input is ``camera/info``, ``camera/color`` and ``camera/depth`` over Zenoh (the camera may be on another
+computer). Keypoints come from ViTPose (``--keypoints vitpose --model PATH``) inside a person box, or,
+in simulation, from the simulated world (``--keypoints sim``: the scenario's 3-D keypoints projected
+at the arm's pose with pixel noise). The chest anchor, its depth, 3-D point and surface normal come
+from :func:`~activevital.services.vision.chest.chest_anchor` on the depth image.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from activevital.common.bus import BusSettings
+from activevital.common.errors import ActiveVitalError
+from activevital.common.keys import Stream
+from activevital.common.messages import ArmState, CameraInfo, ChestAnchor, Header, Image, Keypoints2D
+from activevital.common.service import ServiceContext, run_service
+from activevital.services.vision.chest import chest_anchor
+from activevital.services.vision.imaging import decode_image
+
+
+class VisionSettings(BaseModel):
+    """Settings of the vision service."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    bus: BusSettings = Field(default_factory=BusSettings)
+    keypoints: Literal["sim", "vitpose"] = Field(default="sim", description="[enum] keypoint source")
+    model: str | None = Field(default=None, description="[-] vitpose: local model directory or hub id")
+    device: str = Field(default="cpu", description="[-] vitpose: torch device (cpu, cuda, cuda:1)")
+    person_box: Literal["full", "hog"] = Field(default="full", description="[enum] person box for top-down ViTPose")
+    alpha: float = Field(default=0.75, ge=0, le=1, description="[-] anchor weight of the shoulder centre [P]")
+    beta: float = Field(default=0.1, ge=-1, le=1, description="[-] anchor shift per shoulder width toward image-right [P]")
+    max_pending: int = Field(default=8, ge=1, description="[-] colour frames waiting for their depth before the oldest is dropped")
+
+
+def main(settings: VisionSettings) -> int:
+    """Run the vision service until SIGINT/SIGTERM."""
+
+    def body(ctx: ServiceContext) -> None:
+        keypoints_pub = ctx.publisher(Stream.VISION_KEYPOINTS, Keypoints2D)
+        chest_pub = ctx.publisher(Stream.VISION_CHEST, ChestAnchor)
+        ctx.subscribe(Stream.CAMERA_INFO, CameraInfo)
+        ctx.subscribe(Stream.CAMERA_COLOR, Image)
+        ctx.subscribe(Stream.CAMERA_DEPTH, Image)
+        source = _keypoint_source(ctx, settings)
+        if source is None:
+            return
+        info: CameraInfo | None = None
+        colors: dict[int, Image] = {}
+        depths: dict[int, Image] = {}
+        seq = 0
+        while not ctx.stop.is_set():
+            for tag, _, message in ctx.poll(0.05):
+                if tag == Stream.CAMERA_INFO.value:
+                    info = message  # type: ignore[assignment]
+                    continue
+                if tag == Stream.ARM_STATE.value:
+                    source.on_arm_state(message)  # type: ignore[attr-defined]
+                    continue
+                target = colors if tag == Stream.CAMERA_COLOR.value else depths
+                target[message.header.stamp_ns] = message  # type: ignore[assignment]
+            for stamp in sorted(set(colors) & set(depths)):
+                if info is None:
+                    break
+                color_msg, depth_msg = colors.pop(stamp), depths.pop(stamp)
+                try:
+                    color = decode_image(color_msg)
+                    depth = decode_image(depth_msg)
+                except ActiveVitalError as exc:
+                    ctx.rejects.reject(ctx.bus.key(Stream.CAMERA_COLOR), exc)
+                    continue
+                header = Header(stamp_ns=stamp, frame_id="camera_optical", seq=seq)
+                points, scores, box = source.keypoints(stamp, color)
+                keypoints_pub.put(
+                    Keypoints2D(
+                        header=header,
+                        image_width=color.shape[1],
+                        image_height=color.shape[0],
+                        points_px=points.astype(np.float32),
+                        scores=scores.astype(np.float32),
+                        box_px=box,
+                        source=settings.keypoints,
+                    )
+                )
+                anchor = chest_anchor(points, scores, depth, info, header, alpha=settings.alpha, beta=settings.beta)
+                chest_pub.put(anchor)
+                seq += 1
+                ctx.count("anchors")
+                if not anchor.valid:
+                    ctx.count("invalid_anchors")
+            for pending in (colors, depths):
+                while len(pending) > settings.max_pending:
+                    pending.pop(min(pending))
+                    ctx.count("unpaired_dropped")
+
+    return run_service("vision", settings.bus, body)
+
+
+class _VitPoseSource:
+    def __init__(self, settings: VisionSettings) -> None:
+        from activevital.common.errors import ConfigError
+        from activevital.services.vision.pose.vitpose import VitPoseEstimator
+
+        if not settings.model:
+            raise ConfigError("vision --keypoints vitpose needs --model PATH (a local ViTPose directory or hub id)")
+        self.estimator = VitPoseEstimator(settings.model, device=settings.device)
+        self.box_method = settings.person_box
+
+    def keypoints(self, stamp_ns: int, color: np.ndarray):
+        from activevital.services.vision.person import person_box
+
+        box = person_box(color, self.box_method)
+        points, scores = self.estimator.estimate(color, box)
+        return points, scores, tuple(float(b) for b in box)
+
+
+class _SimSource:
+    """Keypoints of the simulated body, projected at the arm pose in force at the image stamp."""
+
+    def __init__(self, ctx: ServiceContext) -> None:
+        from activevital.common.simclock import wait_for_clock
+        from activevital.sim.camera import CameraSimulator
+        from activevital.sim.geometry import Pose
+        from activevital.sim.scenario import Scenario
+
+        ctx.subscribe(Stream.ARM_STATE, ArmState)
+        clock = wait_for_clock(ctx)
+        self.ready = clock is not None
+        if clock is None:
+            return
+        scenario = Scenario.model_validate_json(clock.scenario_json)
+        self.camera = CameraSimulator(scenario)
+        self.poses: list[tuple[int, object]] = [
+            (0, Pose(tuple(scenario.arm.start_position_m), yaw_rad=np.radians(scenario.arm.start_yaw_deg)))
+        ]
+        self._pose_cls = Pose
+
+    def on_arm_state(self, state: ArmState) -> None:
+        self.poses.append((state.header.stamp_ns, self._pose_cls(tuple(state.position_m), yaw_rad=state.yaw_rad, pitch_rad=state.pitch_rad)))
+        del self.poses[:-200]
+
+    def keypoints(self, stamp_ns: int, color: np.ndarray):
+        pose = self.poses[0][1]
+        for stamp, candidate in self.poses:
+            if stamp <= stamp_ns:
+                pose = candidate
+        points, scores = self.camera.keypoints(stamp_ns / 1e9, pose)
+        h, w = color.shape[:2]
+        return points, scores, (0.0, 0.0, float(w), float(h))
+
+
+def _keypoint_source(ctx: ServiceContext, settings: VisionSettings):
+    if settings.keypoints == "vitpose":
+        return _VitPoseSource(settings)
+    source = _SimSource(ctx)
+    return source if source.ready else None
