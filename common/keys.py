@@ -52,7 +52,9 @@ def status_key(robot_id: str, service: str) -> str:
 
 
 def liveliness_key(robot_id: str, service: str) -> str:
-    """The liveliness token a running service declares."""
+    """The liveliness token a running service declares; ``service="*"`` matches every service."""
+    if service == "*":
+        return f"{ROOT}/{check_robot_id(robot_id)}/alive/*"
     return key(robot_id, f"alive/{service}")
 
 

@@ -65,7 +65,7 @@ class ArraySpec:
             value = arrays[value]
         if not isinstance(value, np.ndarray):
             raise ValueError(f"expected a numpy array, got {type(value).__name__}")
-        if value.dtype.str not in self.dtypes:
+        if value.dtype.name not in self.dtype_names:
             raise ValueError(f"dtype {value.dtype.name} not allowed; expected one of {self.dtype_names}")
         if self.ndim is not None and value.ndim != self.ndim:
             raise ValueError(f"expected {self.ndim} dimensions, got shape {value.shape}")
