@@ -22,12 +22,13 @@ from activevital.services.controller.safety import WorkspaceBox
 # cy = H/2 - 1 puts the paper's image centre (W/2, H/2 with y up) on the principal point.
 CAMERA = CameraInfo(header=Header(stamp_ns=0), width=640, height=480, fx=600.0, fy=600.0, cx=320.0, cy=239.0)
 MS = 1_000_000
+ARM_TURN_RATE = math.radians(120.0)
 
 
 class KinematicArm:
     """Straight-line moves at the commanded speed limit, angles at a fixed rate; reports motion."""
 
-    def __init__(self, position, yaw=0.0, pitch=0.0, rate_rad_s=math.radians(120.0)):
+    def __init__(self, position, yaw=0.0, pitch=0.0, rate_rad_s=ARM_TURN_RATE):
         self.position = np.asarray(position, dtype=float)
         self.yaw, self.pitch = yaw, pitch
         self.target = self.position.copy()
@@ -144,7 +145,11 @@ def test_paper_axes_and_error_signs():
     # Anchor 20 px right of and 10 px above the centre (v smaller means higher).
     e_x, e_y = law.pixel_error(340.0, 229.0, (320.0, 240.0), 480)
     assert (e_x, e_y) == (20.0, 10.0)
-    assert law.sign_command(6.0, 5.0) == 1 and law.sign_command(-6.0, 5.0) == -1 and law.sign_command(5.0, 5.0) == 0
+    assert (
+        law.sign_command(6.0, 5.0) == 1
+        and law.sign_command(-6.0, 5.0) == -1
+        and law.sign_command(5.0, 5.0) == 0
+    )
 
 
 def test_default_dead_band_is_one_centimetre_with_a_five_pixel_floor():
@@ -243,7 +248,13 @@ def test_calibration_centres_the_radar_not_the_camera():
     assert records[-1][2].state is ControllerState.HOLD
     assert abs(records[-1][3][1]) < 0.01  # radar boresight on the chest
     uncalibrated = KinematicArm([0.0, 0.0, 1.2])
-    run_loop(Controller(ControllerSettings(orientation="translation"), CAMERA), uncalibrated, chest, facing_normal(0.0), offset=offset)
+    run_loop(
+        Controller(ControllerSettings(orientation="translation"), CAMERA),
+        uncalibrated,
+        chest,
+        facing_normal(0.0),
+        offset=offset,
+    )
     assert chest_in_mount(uncalibrated, chest)[1] == pytest.approx(0.06, abs=0.012)
 
 
@@ -296,7 +307,9 @@ def test_no_camera_or_arm_means_idle_and_no_anchor_means_acquire():
     controller.on_arm_state(KinematicArm([0, 0, 1]).state(5))
     command, status = controller.step(20)
     assert command is None and status.state is ControllerState.ACQUIRE
-    invalid = ChestAnchor(header=Header(stamp_ns=30), valid=False, u_px=0, v_px=0, image_width=640, image_height=480)
+    invalid = ChestAnchor(
+        header=Header(stamp_ns=30), valid=False, u_px=0, v_px=0, image_width=640, image_height=480
+    )
     controller.on_anchor(invalid)
     assert controller.step(40)[1].state is ControllerState.ACQUIRE and controller.invalid_anchors == 1
 
@@ -304,7 +317,9 @@ def test_no_camera_or_arm_means_idle_and_no_anchor_means_acquire():
 def test_static_never_moves_but_publishes_status():
     chest = np.array([1.0, 0.2, 1.2])
     arm = KinematicArm([0.0, 0.0, 1.2])
-    records = run_loop(Controller(ControllerSettings(paradigm="static"), CAMERA), arm, chest, facing_normal(0.0), 1.0)
+    records = run_loop(
+        Controller(ControllerSettings(paradigm="static"), CAMERA), arm, chest, facing_normal(0.0), 1.0
+    )
     assert all(r[1] is None for r in records)
     assert records[-1][2].state is ControllerState.HOLD and records[-1][2].paradigm == "static"
     assert records[-1][2].lateral_error_m == pytest.approx(0.2)

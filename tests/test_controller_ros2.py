@@ -41,8 +41,13 @@ def test_pose_stamped_bytes_by_hand():
         "05 00 00 00"  # frame_id length 5, NUL included      8-11
         "62 61 73 65 00"  # 'base' NUL                          12-16
         "00 00 00 00 00 00 00"  # pad 17 -> 24: float64 aligns to 8 from the body start
-        + ONE + HALF + MINUS_TWO  # position                   24-47
-        + ZERO + ZERO + ZERO + ONE  # orientation x y z w      48-79
+        + ONE
+        + HALF
+        + MINUS_TWO  # position                   24-47
+        + ZERO
+        + ZERO
+        + ZERO
+        + ONE  # orientation x y z w      48-79
     )
     assert pose_stamped_to_cdr(pose) == expected
     assert len(expected) == 4 + 80
@@ -68,7 +73,13 @@ def test_twist_stamped_round_trip_and_size():
 
 
 def test_big_endian_payload_is_read():
-    body = struct.pack(">iI", 2, 5) + struct.pack(">I", 2) + b"b\x00" + b"\x00" * 2 + struct.pack(">7d", 1, 2, 3, 0, 0, 0, 1)
+    body = (
+        struct.pack(">iI", 2, 5)
+        + struct.pack(">I", 2)
+        + b"b\x00"
+        + b"\x00" * 2
+        + struct.pack(">7d", 1, 2, 3, 0, 0, 0, 1)
+    )
     pose = pose_stamped_from_cdr(b"\x00\x00\x00\x00" + body)
     assert pose.stamp_ns == 2_000_000_005 and pose.frame_id == "b" and pose.position_m == (1.0, 2.0, 3.0)
 
@@ -102,7 +113,13 @@ def test_quaternion_of_yaw_and_pitch():
 
 
 def command(stamp_ns, seq, position=(0.5, 0.1, 1.0), yaw=0.2, pitch=0.1, stop=False):
-    return ArmCommand(header=Header(stamp_ns=stamp_ns, seq=seq), position_m=position, yaw_rad=yaw, pitch_rad=pitch, stop=stop)
+    return ArmCommand(
+        header=Header(stamp_ns=stamp_ns, seq=seq),
+        position_m=position,
+        yaw_rad=yaw,
+        pitch_rad=pitch,
+        stop=stop,
+    )
 
 
 def test_bridge_driver_forwards_gates_and_reports_state():
@@ -137,7 +154,9 @@ def test_bridge_driver_forwards_gates_and_reports_state():
 def test_bridge_driver_refuses_everything_while_the_estop_holds():
     sent: list[bytes] = []
     arm = Ros2BridgeArm(sent.append)
-    arm.on_pose_payload(pose_stamped_to_cdr(PoseStamped(1_000, "base", (0.4, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0))))
+    arm.on_pose_payload(
+        pose_stamped_to_cdr(PoseStamped(1_000, "base", (0.4, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0)))
+    )
     arm.on_estop(EStop(header=Header(stamp_ns=500), engaged=True, reason="button"))
     assert pose_stamped_from_cdr(sent[-1]).position_m == (0.4, 0.0, 1.0)  # hold on engage
     assert not arm.on_command(command(1_000, 1))
@@ -147,5 +166,7 @@ def test_bridge_driver_refuses_everything_while_the_estop_holds():
     assert not arm.on_command(command(1_000, 3))
     arm.on_estop(EStop(header=Header(stamp_ns=600), engaged=False))
     assert arm.on_command(command(1_000, 4))
-    state = arm.on_pose_payload(pose_stamped_to_cdr(PoseStamped(2_000, "base", (0.4, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0))))
+    state = arm.on_pose_payload(
+        pose_stamped_to_cdr(PoseStamped(2_000, "base", (0.4, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0)))
+    )
     assert state.rejected_commands == 3 and not state.estopped

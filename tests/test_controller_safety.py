@@ -45,14 +45,19 @@ def test_step_and_angle_clips():
 
 def test_speed_limits_by_hand():
     # 5 cm in 1/15 s asks 0.75 m/s: from 0.6 m/s the accel bound is 0.6 + 1/15 = 0.667 > 0.5: speed binds.
-    speed, clipped = safety.limit_speed(0.05, 1 / 15, 0.6, 0.5, 1.0)
+    speed, clipped = safety.limit_speed(0.05, 1 / 15, 0.6, 0.5, 1.0, braking_distance_m=1.0)
     assert speed == pytest.approx(0.5) and clipped == [safety.CLIP_SPEED]
     # From rest the accel bound 1/15 m/s binds.
     speed, clipped = safety.limit_speed(0.05, 1 / 15, 0.0, 0.5, 1.0)
     assert speed == pytest.approx(1 / 15) and clipped == [safety.CLIP_ACCEL]
-    # A short move near the end: braking sqrt(2 a d) = sqrt(2 * 1 * 0.002) = 0.0632 m/s, no clip.
-    speed, clipped = safety.limit_speed(0.002, 1 / 15, 0.2, 0.5, 1.0)
-    assert speed == pytest.approx(math.sqrt(0.004)) and clipped == []
+    # The same move as the last one before the goal: braking sqrt(2 * 1 * 0.05) = 0.316 m/s binds.
+    speed, clipped = safety.limit_speed(0.05, 1 / 15, 0.6, 0.5, 1.0)
+    assert speed == pytest.approx(math.sqrt(0.1))
+    # The last 2 cm from 0.25 m/s: asks 0.3 m/s, braking allows sqrt(2 * 1 * 0.02) = 0.2 m/s, no clip.
+    speed, clipped = safety.limit_speed(0.02, 1 / 15, 0.25, 0.5, 1.0)
+    assert speed == pytest.approx(0.2) and clipped == []
+    # A move that needs little speed gets what it needs: 2 mm in 1/15 s is 0.03 m/s.
+    assert safety.limit_speed(0.002, 1 / 15, 0.2, 0.5, 1.0)[0] == pytest.approx(0.03)
 
 
 def test_estop_latch_holds_until_a_newer_clear():

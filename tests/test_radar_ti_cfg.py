@@ -164,7 +164,11 @@ def test_xwr68xx_fine_motion_derived_values() -> None:
 
 
 def test_real_adc_halves_max_range() -> None:
-    cfg = parse_ti_cfg(XWR16XX_VITAL_SIGNS.replace("adcCfg 2 1", "adcCfg 2 0").replace("adcbufCfg -1 0 0 1 0", "adcbufCfg -1 1 0 1 0"))
+    cfg = parse_ti_cfg(
+        XWR16XX_VITAL_SIGNS.replace("adcCfg 2 1", "adcCfg 2 0").replace(
+            "adcbufCfg -1 0 0 1 0", "adcbufCfg -1 1 0 1 0"
+        )
+    )
     rc = radar_config_from_cfg(cfg, "xwr16xx")
     assert not rc.complex_iq
     assert rc.max_range_m == pytest.approx(9.22438 / 2, rel=1e-5)
@@ -174,7 +178,7 @@ def test_read_ti_cfg_from_file(tmp_path) -> None:
     path = tmp_path / "vital.cfg"
     path.write_text(XWR16XX_VITAL_SIGNS)
     assert read_ti_cfg(path).source == str(path)
-    with pytest.raises(ConfigError, match="missing.cfg"):
+    with pytest.raises(ConfigError, match=r"missing\.cfg"):
         read_ti_cfg(tmp_path / "missing.cfg")
 
 
@@ -186,12 +190,32 @@ def test_read_ti_cfg_from_file(tmp_path) -> None:
             "profileCfg 0 60.25 7 6 57 0 0 65 1 200 4000 0 0",
             r"bad\.cfg:7: profileCfg: expected 14 values .*<rxGain>.*got 13",
         ),
-        ("frameCfg 0 0 2 0 50 1 0", "frameCfg 0 0 two 0 50 1 0", r"bad\.cfg:9: frameCfg <numLoops>: expected an integer, got 'two'"),
-        ("channelCfg 15 3 0", "channelCfg 0 3 0", r"bad\.cfg:4: channelCfg <rxChannelEn>: expected a bit mask"),
+        (
+            "frameCfg 0 0 2 0 50 1 0",
+            "frameCfg 0 0 two 0 50 1 0",
+            r"bad\.cfg:9: frameCfg <numLoops>: expected an integer, got 'two'",
+        ),
+        (
+            "channelCfg 15 3 0",
+            "channelCfg 0 3 0",
+            r"bad\.cfg:4: channelCfg <rxChannelEn>: expected a bit mask",
+        ),
         ("adcCfg 2 1", "adcCfg 3 1", r"bad\.cfg:5: adcCfg <numADCBits>: expected 0 \(12\)"),
-        ("chirpCfg 0 0 0 0 0 0 0 1", "chirpCfg 0 0 1 0 0 0 0 1", r"bad\.cfg:8: chirpCfg <profileId>: profile 1 has no profileCfg"),
-        ("frameCfg 0 0 2 0 50 1 0", "frameCfg 0 1 2 0 50 1 0", r"bad\.cfg:9: frameCfg uses chirp 1 but no chirpCfg"),
-        ("chirpCfg 0 0 0 0 0 0 0 1", "chirpCfg 0 0 0 0 5 0 0 1", r"bad\.cfg:8: chirpCfg: expected <startFreqVar>"),
+        (
+            "chirpCfg 0 0 0 0 0 0 0 1",
+            "chirpCfg 0 0 1 0 0 0 0 1",
+            r"bad\.cfg:8: chirpCfg <profileId>: profile 1 has no profileCfg",
+        ),
+        (
+            "frameCfg 0 0 2 0 50 1 0",
+            "frameCfg 0 1 2 0 50 1 0",
+            r"bad\.cfg:9: frameCfg uses chirp 1 but no chirpCfg",
+        ),
+        (
+            "chirpCfg 0 0 0 0 0 0 0 1",
+            "chirpCfg 0 0 0 0 5 0 0 1",
+            r"bad\.cfg:8: chirpCfg: expected <startFreqVar>",
+        ),
         ("channelCfg 15 3 0\n", "", r"bad\.cfg: no channelCfg line"),
         ("dfeDataOutputMode 1", "dfeDataOutputMode 3", r"bad\.cfg: dfeDataOutputMode 3: expected 1"),
         (

@@ -11,9 +11,20 @@ from activevital.services.radar_ingest.drivers.ti_cfg import parse_ti_cfg
 from activevital.services.radar_ingest.drivers.ti_layout import frame_bytes, pack_frame, unpack_frame
 
 
-def make_cfg(rx_mask: int = 15, samples: int = 64, loops: int = 4, complex_iq: bool = True, swap: int = 0, device: str = "xwr16xx"):
+def make_cfg(
+    rx_mask: int = 15,
+    samples: int = 64,
+    loops: int = 4,
+    complex_iq: bool = True,
+    swap: int = 0,
+    device: str = "xwr16xx",
+):
     """A small frame-mode .cfg in the mmWave SDK's command syntax."""
-    adcbuf = f"adcbufCfg {0 if complex_iq else 1} {swap} 1 1" if device == "xwr14xx" else f"adcbufCfg -1 {0 if complex_iq else 1} {swap} 1 1"
+    adcbuf = (
+        f"adcbufCfg {0 if complex_iq else 1} {swap} 1 1"
+        if device == "xwr14xx"
+        else f"adcbufCfg -1 {0 if complex_iq else 1} {swap} 1 1"
+    )
     return parse_ti_cfg(
         "\n".join(
             [
@@ -42,7 +53,9 @@ def words(values: list[int]) -> bytes:
 def test_pack_unpack_round_trip(device: str, complex_iq: bool, swap: int, rx_mask: int) -> None:
     cfg = make_cfg(rx_mask=rx_mask, samples=18, loops=3, complex_iq=complex_iq, swap=swap, device=device)
     iq = 2 if complex_iq else 1
-    cube = np.random.default_rng(rx_mask).integers(-32768, 32767, size=(cfg.num_rx, 3, 18 * iq), dtype=np.int16)
+    cube = np.random.default_rng(rx_mask).integers(
+        -32768, 32767, size=(cfg.num_rx, 3, 18 * iq), dtype=np.int16
+    )
     raw = pack_frame(cube, cfg, device)
     lanes = 4 if device == "xwr14xx" else cfg.num_rx
     assert len(raw) == frame_bytes(cfg, device) == 2 * lanes * 3 * 18 * iq
@@ -90,12 +103,25 @@ def test_complex_convention_views_as_complex64() -> None:
 
 
 def test_lvds_stream_off_or_with_headers_is_refused() -> None:
-    text_off = "\n".join(["dfeDataOutputMode 1", "channelCfg 15 1 0", "adcCfg 2 1", "profileCfg 0 60 7 6 30 0 0 30 1 64 4000 0 0 30",
-                          "chirpCfg 0 0 0 0 0 0 0 1", "frameCfg 0 0 4 0 50 1 0", "lvdsStreamCfg -1 0 0 0"])
+    text_off = "\n".join(
+        [
+            "dfeDataOutputMode 1",
+            "channelCfg 15 1 0",
+            "adcCfg 2 1",
+            "profileCfg 0 60 7 6 30 0 0 30 1 64 4000 0 0 30",
+            "chirpCfg 0 0 0 0 0 0 0 1",
+            "frameCfg 0 0 4 0 50 1 0",
+            "lvdsStreamCfg -1 0 0 0",
+        ]
+    )
     with pytest.raises(ConfigError, match=r"off\.cfg:7: lvdsStreamCfg <dataFmt>: expected 1"):
         unpack_frame(b"", parse_ti_cfg(text_off, "off.cfg"), "xwr16xx")
     with pytest.raises(ConfigError, match=r"<enableHeader>: expected 0"):
-        unpack_frame(b"", parse_ti_cfg(text_off.replace("lvdsStreamCfg -1 0 0 0", "lvdsStreamCfg -1 1 1 0"), "hdr.cfg"), "xwr16xx")
+        unpack_frame(
+            b"",
+            parse_ti_cfg(text_off.replace("lvdsStreamCfg -1 0 0 0", "lvdsStreamCfg -1 1 1 0"), "hdr.cfg"),
+            "xwr16xx",
+        )
 
 
 def test_wrong_frame_size_is_refused() -> None:
@@ -127,7 +153,10 @@ def test_truncated_bin_names_file_and_sizes(tmp_path) -> None:
     size = frame_bytes(cfg, "xwr16xx")  # 4 rx * 2 chirps * 16 samples * 2 (I/Q) * 2 B = 512
     path = tmp_path / "adc_data.bin"
     path.write_bytes(b"\0" * (3 * size + 100))
-    with pytest.raises(DriverError, match=r"adc_data\.bin: 1636 bytes is not a whole number of frames: expected a multiple of the frame size 512 bytes"):
+    with pytest.raises(
+        DriverError,
+        match=r"adc_data\.bin: 1636 bytes is not a whole number of frames: expected a multiple of the frame size 512 bytes",
+    ):
         read_dca1000_bin(path, cfg, "xwr16xx")
     assert len(list(read_dca1000_bin(path, cfg, "xwr16xx", allow_partial=True))) == 3
     with pytest.raises(DriverError, match=r"missing\.bin: cannot read"):

@@ -77,15 +77,18 @@ def test_fewer_depth_frames_end_the_stream_and_a_size_mismatch_is_refused(video_
         assert camera.read() is None
     (tmp_path / "small").mkdir()
     np.save(tmp_path / "small" / "a.npy", np.zeros((10, 10), np.uint16))
-    with cv_camera.OpenCvCamera(video_file, depth_dir=tmp_path / "small") as camera, pytest.raises(
-        DriverError, match="registered"
+    with (
+        cv_camera.OpenCvCamera(video_file, depth_dir=tmp_path / "small") as camera,
+        pytest.raises(DriverError, match="registered"),
     ):
         camera.read()
 
 
 def test_intrinsics_file_is_used_and_checked_against_the_frame_size(video_file, tmp_path):
     path = tmp_path / "info.json"
-    path.write_text(json.dumps({"width": WIDTH, "height": HEIGHT, "fx": 50.0, "fy": 51.0, "cx": 31.0, "cy": 23.0}))
+    path.write_text(
+        json.dumps({"width": WIDTH, "height": HEIGHT, "fx": 50.0, "fy": 51.0, "cx": 31.0, "cy": 23.0})
+    )
     with cv_camera.OpenCvCamera(video_file, intrinsics=path) as camera:
         assert (camera.info().fx, camera.info().fy) == (50.0, 51.0)
         assert camera.read().depth_u16 is None

@@ -181,11 +181,15 @@ def test_chest_anchor_flags_invalid_depth_and_missing_keypoints():
 
     outside = points.copy()
     outside[chest.RIGHT_HIP] = (260, 700)
-    off_image = chest.chest_anchor(outside, scores, np.full((480, 640), 900, np.uint16), INFO, Header(stamp_ns=1))
+    off_image = chest.chest_anchor(
+        outside, scores, np.full((480, 640), 900, np.uint16), INFO, Header(stamp_ns=1)
+    )
     assert not off_image.valid and chest.FLAG_KEYPOINT_MISSING in off_image.flags
 
     points[chest.LEFT_HIP] = np.nan
-    missing = chest.chest_anchor(points, scores, np.full((480, 640), 900, np.uint16), INFO, Header(stamp_ns=1))
+    missing = chest.chest_anchor(
+        points, scores, np.full((480, 640), 900, np.uint16), INFO, Header(stamp_ns=1)
+    )
     assert not missing.valid and missing.flags == [chest.FLAG_KEYPOINT_MISSING]
 
     with pytest.raises(ValueError):

@@ -72,13 +72,17 @@ def test_corrupt_or_mis_sized_payloads_raise_decode_error():
     with pytest.raises(DecodeError):
         imaging.decode_image(Image(header=header, encoding="zstd16", width=64, height=47, data=packed))
     with pytest.raises(DecodeError):
-        imaging.decode_image(Image(header=header, encoding="zstd16", width=64, height=48, data=packed[::2].copy()))
+        imaging.decode_image(
+            Image(header=header, encoding="zstd16", width=64, height=48, data=packed[::2].copy())
+        )
     _, png = imaging.encode_color(smooth_color())
     with pytest.raises(DecodeError, match="16-bit"):
         # A colour JPEG posing as a depth PNG decodes but is not single-channel 16-bit.
         imaging.decode_image(Image(header=header, encoding="png", width=64, height=48, data=png))
     with pytest.raises(DecodeError):
-        imaging.decode_image(Image(header=header, encoding="mono16", width=64, height=48, data=np.zeros(10, np.uint16)))
+        imaging.decode_image(
+            Image(header=header, encoding="mono16", width=64, height=48, data=np.zeros(10, np.uint16))
+        )
 
 
 def test_drop_oldest_queue_drops_and_counts_instead_of_blocking():

@@ -10,7 +10,9 @@ from activevital.services.vision.pose import vitpose
 INPUT_WH = (192, 256)
 
 
-def blob_heatmaps(centres_xy: np.ndarray, height: int = 64, width: int = 48, sigma: float = 2.0) -> np.ndarray:
+def blob_heatmaps(
+    centres_xy: np.ndarray, height: int = 64, width: int = 48, sigma: float = 2.0
+) -> np.ndarray:
     yy, xx = np.mgrid[0:height, 0:width]
     return np.stack(
         [np.exp(-((xx - x) ** 2 + (yy - y) ** 2) / (2 * sigma**2)) for x, y in centres_xy]

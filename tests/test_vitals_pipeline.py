@@ -67,16 +67,15 @@ def synth_cube(
     rx_phase = np.array([0.0, 0.9, 1.8])[None, :, None]
     amplitude = 1.0
 
-    def echo(r: np.ndarray, a: float) -> np.ndarray:
-        tau = 2.0 * r[:, None] / SPEED_OF_LIGHT_M_S
-        return a * np.cos(2 * np.pi * (f0 * tau + s * tau * t_fast[None, :]))[:, None, :]
+    def static_echo(range_m: float, a: float) -> np.ndarray:
+        tau = 2.0 * range_m / SPEED_OF_LIGHT_M_S
+        return a * np.cos(2 * np.pi * (f0 * tau + s * tau * t_fast))[None, None, :]
 
-    signal = echo(chest, amplitude) * np.cos(rx_phase) - 0 * rx_phase
-    # rx-dependent phase: cos(x + p) = cos x cos p - sin x sin p
     tau = 2.0 * chest[:, None] / SPEED_OF_LIGHT_M_S
     argument = 2 * np.pi * (f0 * tau + s * tau * t_fast[None, :])
-    signal = amplitude * np.cos(argument[:, None, :] + rx_phase)
-    signal = signal + echo(np.full(frames, 0.05), 2.0) + echo(np.full(frames, 1.35), 0.7)
+    signal = amplitude * np.cos(argument[:, None, :] + rx_phase)  # (frames, rx, samples)
+    # Tx-Rx leakage and a chair back behind the subject: static clutter
+    signal = signal + static_echo(0.05, 2.0) + static_echo(range_m + 0.35, 0.7)
     sigma = amplitude * np.sqrt(n * c / (6.0 * 10 ** (snr_db / 10)))
     cube = signal[:, :, None, :] + sigma * rng.standard_normal((frames, 3, c, n))
     adc = np.clip(np.round(cube * 2000.0), -32768, 32767).astype(np.int16)
@@ -96,3 +95,167 @@ def run(pipeline: VitalsPipeline, frames: list[RadarFrame]) -> list:
     for frame in frames:
         out += pipeline.push_frame(frame)
     return out
+
+
+@pytest.fixture(scope="module")
+def recording() -> tuple[RadarConfig, list[RadarFrame]]:
+    config = make_config()
+    adc, stamps = synth_cube(config, 40.0)
+    return config, frames_of(config, adc, stamps)
+
+
+def test_hr_and_br_of_a_point_target_at_one_metre(recording) -> None:
+    config, frames = recording
+    pipeline = VitalsPipeline()
+    pipeline.set_config(config)
+    out = run(pipeline, frames)
+    # windows end on the 2 s grid from 20 s: 20, 22, ..., 38 (40 s needs a frame at 40 s)
+    assert [e.header.stamp_ns / 1e9 for e, _ in out] == pytest.approx(np.arange(20.0, 40.0, 2.0))
+    for estimate, waveform in out:
+        assert estimate.hr_valid and estimate.br_valid, estimate.flags
+        assert abs(estimate.hr_bpm - 72.0) < 2.0
+        assert abs(estimate.br_bpm - 15.0) < 1.0
+        assert abs(estimate.range_m - 1.0) < 0.03
+        assert estimate.frames == 400
+        # true breath peaks (chest nearest the radar) at multiples of 4 s
+        peaks = np.array(estimate.breath_peak_times_ns) / 1e9
+        assert peaks.size >= 4
+        np.testing.assert_allclose(peaks, 4.0 * np.round(peaks / 4.0), atol=0.1)
+        np.testing.assert_allclose(estimate.breath_intervals_s, 4.0, atol=0.1)
+        assert waveform.breath_mm.shape == (400,)
+        assert 4.0 < np.ptp(waveform.breath_mm[40:-40]) < 6.0  # 5 mm peak to peak
+    assert pipeline.counters["frames"] == 800
+    assert pipeline.counters["windows"] == len(out)
+
+
+def test_all_zero_stream_is_invalid() -> None:
+    config = make_config()
+    stamps = np.arange(440) * 50_000_000
+    frames = frames_of(config, np.zeros((440, 3, 4, 128), dtype=np.int16), stamps)
+    pipeline = VitalsPipeline()
+    pipeline.set_config(config)
+    out = run(pipeline, frames)
+    assert out
+    for estimate, _ in out:
+        assert not estimate.hr_valid and not estimate.br_valid
+        assert estimate.hr_bpm is None and estimate.br_bpm is None
+        assert "zeros" in estimate.flags
+
+
+def _anchor(stamp_ns: int, depth_m: float) -> ChestAnchor:
+    return ChestAnchor(
+        header=Header(stamp_ns=stamp_ns), valid=True, u_px=320, v_px=240, depth_m=depth_m, image_width=640, image_height=480
+    )
+
+
+def test_estimates_do_not_depend_on_when_anchors_arrive(recording) -> None:
+    config, frames = recording
+    anchors = [_anchor(i * 200_000_000, 1.0) for i in range(200)]  # 5 Hz
+    results = []
+    for latency_frames in (0, 5):  # the anchor arrives with its frame, or 250 ms (< guard) later
+        pipeline = VitalsPipeline()
+        pipeline.set_config(config)
+        out = []
+        pending = list(anchors)
+        for i, frame in enumerate(frames):
+            while pending and pending[0].header.stamp_ns <= frames[max(i - latency_frames, 0)].header.stamp_ns:
+                pipeline.push_anchor(pending.pop(0))
+            out += pipeline.push_frame(frame)
+        results.append([e.model_dump() for e, _ in out])
+        assert pipeline.counters["late_context"] == 0
+    assert results[0] == results[1]
+    assert results[0][0]["hr_valid"]
+
+
+def test_anchor_depth_gates_the_chest_bin(recording) -> None:
+    config, frames = recording
+    pipeline = VitalsPipeline()
+    pipeline.set_config(config)
+    # a camera depth of 1.3 m puts the gate at [1.15, 1.55] m: the chair back at 1.35 m wins
+    pipeline.push_anchor(_anchor(0, 1.3))
+    out = run(pipeline, frames)
+    assert abs(out[0][0].range_m - 1.35) < 0.03
+
+
+def test_arm_motion_marks_the_windows_it_falls_in(recording) -> None:
+    config, frames = recording
+    pipeline = VitalsPipeline()
+    pipeline.set_config(config)
+    moving = ControllerStatus(header=Header(stamp_ns=30_000_000_000), state=ControllerState.ALIGN, paradigm="active", arm_moving=True)
+    pipeline.push_controller_status(moving)
+    out = run(pipeline, frames)
+    for estimate, _ in out:
+        # windows [T-20, T) with T - 0.5 s >= 30 s contain the move
+        hit = estimate.window_start_ns <= 30e9 <= estimate.header.stamp_ns - 0.5e9
+        assert ("arm_motion" in estimate.flags) == hit
+        assert estimate.hr_valid == (not hit)
+
+
+def test_time_jump_resets_and_is_flagged(recording) -> None:
+    config, frames = recording
+    pipeline = VitalsPipeline()
+    pipeline.set_config(config)
+    first = run(pipeline, frames[:500])  # 25 s: windows at 20, 22, 24
+    assert len(first) == 3
+    later = [
+        RadarFrame(header=Header(stamp_ns=f.header.stamp_ns + 100_000_000_000), config_id=f.config_id, frame_index=f.frame_index, adc=f.adc)
+        for f in frames
+    ]
+    out = run(pipeline, later)
+    assert pipeline.counters["time_jumps"] == 1
+    # no window spans the jump: the first after it ends 20 s after the new start
+    assert out[0][0].header.stamp_ns == 120_000_000_000
+    assert "time_jump" in out[0][0].flags
+    assert all("time_jump" not in e.flags for e, _ in out[1:])
+    backwards = run(pipeline, frames[:10])
+    assert backwards == [] and pipeline.counters["time_jumps"] == 2
+
+
+def test_short_gap_is_filled_and_flagged(recording) -> None:
+    config, frames = recording
+    pipeline = VitalsPipeline()
+    pipeline.set_config(config)
+    out = run(pipeline, frames[:300] + frames[302:])  # two lost frames
+    assert pipeline.counters["gaps"] == 1 and pipeline.counters["gap_frames"] == 2
+    assert pipeline.counters["time_jumps"] == 0
+    assert "gap" in out[0][0].flags and out[0][0].frames == 400
+    assert abs(out[0][0].hr_bpm - 72.0) < 2.0
+
+
+def test_other_config_frames_are_counted_and_ignored(recording) -> None:
+    config, frames = recording
+    pipeline = VitalsPipeline()
+    assert pipeline.push_frame(frames[0]) == []
+    assert pipeline.counters["no_config"] == 1
+    pipeline.set_config(make_config(chirps=8))
+    assert pipeline.push_frame(frames[0]) == []
+    assert pipeline.counters["config_mismatch"] == 1
+
+
+def test_replay_is_bit_identical(recording) -> None:
+    config, frames = recording
+    dumps = []
+    for _ in range(2):
+        pipeline = VitalsPipeline()
+        pipeline.set_config(config)
+        dumps.append([(e.model_dump(), w.breath_mm.tobytes(), w.heart_mm.tobytes()) for e, w in run(pipeline, frames)])
+    assert dumps[0] == dumps[1]
+
+
+def test_flush_gives_one_window_for_a_short_record() -> None:
+    config = make_config()
+    adc, stamps = synth_cube(config, 15.0, seed=3)
+    pipeline = VitalsPipeline()
+    pipeline.set_config(config)
+    assert run(pipeline, frames_of(config, adc, stamps)) == []
+    (estimate, _), = pipeline.flush()
+    assert estimate.frames == 300 and estimate.br_valid
+    assert abs(estimate.br_bpm - 15.0) < 1.0
+    assert pipeline.flush() == []  # once only
+
+
+def test_unknown_algorithm_is_refused() -> None:
+    with pytest.raises(ValueError, match="choose one of activevital"):
+        VitalsSettings(algorithm="nope")
+    with pytest.raises(ValueError):
+        VitalsSettings(window_sec=3)  # extra fields are refused

@@ -149,7 +149,8 @@ class _SimSource:
         for stamp, candidate in self.poses:
             if stamp <= stamp_ns:
                 pose = candidate
-        points, scores = self.camera.keypoints(stamp_ns / 1e9, pose)
+        frame = self.camera.render(stamp_ns / 1e9, pose)  # type: ignore[arg-type]
+        points, scores = frame.keypoints_px, frame.keypoint_scores
         h, w = color.shape[:2]
         return points, scores, (0.0, 0.0, float(w), float(h))
 

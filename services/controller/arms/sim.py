@@ -25,7 +25,9 @@ class ArmSettings(BaseModel):
     bus: BusSettings = Field(default_factory=BusSettings)
     driver: str = Field(default="sim", description="[enum] sim | ros2")
     rate_hz: float = Field(default=50.0, gt=0, le=1000, description="[Hz] arm/state rate (sensor time)")
-    max_command_age_s: float = Field(default=0.5, gt=0, description="[s] commands older than this are refused")
+    max_command_age_s: float = Field(
+        default=0.5, gt=0, description="[s] commands older than this are refused"
+    )
 
 
 def main(settings: ArmSettings) -> int:
@@ -42,7 +44,7 @@ def main(settings: ArmSettings) -> int:
         if clock is None:
             return
         arm = ArmModel(Scenario.model_validate_json(clock.scenario_json))
-        gate = CommandGate(max_age_ns=int(settings.max_command_age_s * 1e9))
+        gate = CommandGate(max_age_s=settings.max_command_age_s)
         estop = EStopLatch()
         period = 1.0 / settings.rate_hz
         k = max(0, int(sensor_time_s(clock) / period))
@@ -55,18 +57,20 @@ def main(settings: ArmSettings) -> int:
             now_ns = int(round(t * 1e9))
             for tag, _, message in ctx.poll(0.0):
                 if tag == Stream.ARM_ESTOP.value:
-                    estop.update(message)  # type: ignore[arg-type]
+                    estop.on_estop(message)  # type: ignore[arg-type]
                     if estop.engaged:
                         arm.hold()
                     continue
                 command: ArmCommand = message  # type: ignore[assignment]
-                if estop.engaged or not gate.accept(command, now_ns):
+                if not estop.admit(command) or not gate.admit(command, now_ns):
                     ctx.count("rejected_commands")
                     continue
                 if command.stop:
                     arm.hold()
                 else:
-                    arm.set_target(command.position_m, command.yaw_rad, command.pitch_rad, command.max_speed_m_s)
+                    arm.set_target(
+                        command.position_m, command.yaw_rad, command.pitch_rad, command.max_speed_m_s
+                    )
                 last_seq = command.header.seq
                 ctx.count("commands")
             pose = arm.step(period)
