@@ -25,7 +25,11 @@ def _bus_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("bus")
     g.add_argument("--config", type=Path, help="settings file (JSON or TOML), same nesting as the settings")
     g.add_argument("--robot-id", help="robot name, the second chunk of every key (env ACTIVEVITAL_ROBOT_ID)")
-    g.add_argument("--connect", action="append", help="Zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447)")
+    g.add_argument(
+        "--connect",
+        action="append",
+        help="Zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447)",
+    )
     g.add_argument("--listen", action="append", help="Zenoh endpoint to listen on (repeatable)")
     g.add_argument("--mode", choices=["client", "peer", "router"], help="Zenoh session mode (default client)")
     g.add_argument("--zenoh-config", type=Path, help="Zenoh JSON5 config loaded first (TLS, access control)")
@@ -62,8 +66,17 @@ def _cmd_radar_ingest(a: argparse.Namespace) -> int:
     from activevital.services.radar_ingest.service import RadarIngestSettings, main
 
     values = {
-        "driver": a.driver, "scenario": a.scenario, "seed": a.seed, "duration_s": a.duration, "speed": a.speed,
-        "cfg": a.cfg, "device": a.device, "host": a.host, "data_port": a.data_port, "path": a.path, "radar_id": a.radar_id,
+        "driver": a.driver,
+        "scenario": a.scenario,
+        "seed": a.seed,
+        "duration_s": a.duration,
+        "speed": a.speed,
+        "cfg": a.cfg,
+        "device": a.device,
+        "host": a.host,
+        "data_port": a.data_port,
+        "path": a.path,
+        "radar_id": a.radar_id,
     }
     return main(_settings(RadarIngestSettings, "radar_ingest", a, values))
 
@@ -72,8 +85,15 @@ def _cmd_camera(a: argparse.Namespace) -> int:
     from activevital.services.vision.camera import CameraSettings, main
 
     values = {
-        "driver": a.driver, "fps": a.fps, "width": a.width, "height": a.height, "jpeg_quality": a.jpeg_quality,
-        "depth_codec": a.depth_codec, "device": a.device, "depth_dir": a.depth_dir, "intrinsics": a.intrinsics,
+        "driver": a.driver,
+        "fps": a.fps,
+        "width": a.width,
+        "height": a.height,
+        "jpeg_quality": a.jpeg_quality,
+        "depth_codec": a.depth_codec,
+        "device": a.device,
+        "depth_dir": a.depth_dir,
+        "intrinsics": a.intrinsics,
         "recording": a.recording,
     }
     return main(_settings(CameraSettings, "camera", a, values))
@@ -106,7 +126,14 @@ def _cmd_arm(a: argparse.Namespace) -> int:
 def _cmd_vitals(a: argparse.Namespace) -> int:
     from activevital.services.vitals.service import VitalsServiceSettings, main
 
-    return main(_settings(VitalsServiceSettings, "vitals", a, {"pipeline": {"algorithm": a.algorithm}, "radar_key": a.radar_key}))
+    return main(
+        _settings(
+            VitalsServiceSettings,
+            "vitals",
+            a,
+            {"pipeline": {"algorithm": a.algorithm}, "radar_key": a.radar_key},
+        )
+    )
 
 
 def _cmd_record(a: argparse.Namespace) -> int:
@@ -119,7 +146,14 @@ def _cmd_record(a: argparse.Namespace) -> int:
 def _cmd_replay(a: argparse.Namespace) -> int:
     from activevital.services.recorder.replay import ReplaySettings, main
 
-    values = {"input": a.input, "rate": a.rate, "loop": a.loop or None, "keys": a.keys, "start_s": a.start, "end_s": a.end}
+    values = {
+        "input": a.input,
+        "rate": a.rate,
+        "loop": a.loop or None,
+        "keys": a.keys,
+        "start_s": a.start,
+        "end_s": a.end,
+    }
     return main(_settings(ReplaySettings, "replay", a, values))
 
 
@@ -131,8 +165,15 @@ def _cmd_demo(a: argparse.Namespace) -> int:
     from activevital.demo import DemoOptions, run_demo
 
     options = DemoOptions(
-        scenario=a.scenario, paradigm=a.paradigm, duration_s=a.duration, speed=a.speed, seed=a.seed,
-        record=a.record, algorithm=a.algorithm, json_output=a.json, orientation=a.orientation,
+        scenario=a.scenario,
+        paradigm=a.paradigm,
+        duration_s=a.duration,
+        speed=a.speed,
+        seed=a.seed,
+        record=a.record,
+        algorithm=a.algorithm,
+        json_output=a.json,
+        orientation=a.orientation,
     )
     return run_demo(options)
 
@@ -140,7 +181,13 @@ def _cmd_demo(a: argparse.Namespace) -> int:
 def _cmd_evaluate(a: argparse.Namespace) -> int:
     from activevital.evaluation.offline import evaluate_recording, print_report
 
-    report = evaluate_recording(a.recording, algorithm=a.algorithm, reference=a.reference, reference_kind=a.reference_kind, window_s=a.window)
+    report = evaluate_recording(
+        a.recording,
+        algorithm=a.algorithm,
+        reference=a.reference,
+        reference_kind=a.reference_kind,
+        window_s=a.window,
+    )
     if a.json:
         print(json.dumps(report))
     else:
@@ -175,13 +222,16 @@ def _cmd_recover(a: argparse.Namespace) -> int:
 def _cmd_bench(a: argparse.Namespace) -> int:
     from activevital.evaluation.bench import run_bench
 
-    return run_bench(a.what, subjects=a.subjects, seed=a.seed, workers=a.workers, json_output=a.json, out_dir=a.out)
+    return run_bench(
+        a.what, subjects=a.subjects, seed=a.seed, workers=a.workers, json_output=a.json, out_dir=a.out
+    )
 
 
 def _bus_settings(a: argparse.Namespace):
+    from pydantic import BaseModel, Field
+
     from activevital.common.bus import BusSettings
     from activevital.common.settings import build_settings
-    from pydantic import BaseModel, Field
 
     class _Only(BaseModel):
         bus: BusSettings = Field(default_factory=BusSettings)
@@ -194,10 +244,14 @@ def _bus_settings(a: argparse.Namespace):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``activevital`` command."""
-    parser = argparse.ArgumentParser(prog="activevital", description="ActiveVital: contactless vital signs from a robot-mounted radar.")
+    parser = argparse.ArgumentParser(
+        prog="activevital", description="ActiveVital: contactless vital signs from a robot-mounted radar."
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    def add(name: str, handler: Callable[[argparse.Namespace], int], help_text: str, bus: bool = True) -> argparse.ArgumentParser:
+    def add(
+        name: str, handler: Callable[[argparse.Namespace], int], help_text: str, bus: bool = True
+    ) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(handler=handler)
         if bus:
@@ -278,7 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("evaluate", _cmd_evaluate, "recompute vitals from a recording and score them", bus=False)
     p.add_argument("recording", type=Path)
     p.add_argument("--algorithm", default=None)
-    p.add_argument("--reference", type=Path, help="CSV of time [s] and HR or BR, for recordings without sim/truth")
+    p.add_argument(
+        "--reference", type=Path, help="CSV of time [s] and HR or BR, for recordings without sim/truth"
+    )
     p.add_argument("--reference-kind", choices=["hr", "br"], default="br")
     p.add_argument("--window", type=float, help="analysis window [s] (default 20; whole record if shorter)")
     p.add_argument("--json", action="store_true")
@@ -300,7 +356,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default=None, help="dca1000: TI family")
     p.add_argument("-o", "--output", type=Path, required=True)
 
-    p = add("recover", _cmd_recover, "rewrite a recording cut short (recorder killed) with its index", bus=False)
+    p = add(
+        "recover", _cmd_recover, "rewrite a recording cut short (recorder killed) with its index", bus=False
+    )
     p.add_argument("recording", type=Path)
     p.add_argument("-o", "--output", type=Path, help="default: RECORDING.recovered.mcap")
 

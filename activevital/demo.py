@@ -164,7 +164,11 @@ def run_demo(options: DemoOptions) -> int:
         env.setdefault(var, "1")
     bus = BusSettings(robot_id=ROBOT_ID, connect=[endpoint])
     out = sys.stdout
-    say = (lambda text: print(text, file=sys.stderr)) if options.json_output else (lambda text: print(text, file=out))
+    say = (
+        (lambda text: print(text, file=sys.stderr))
+        if options.json_output
+        else (lambda text: print(text, file=out))
+    )
 
     say(
         f"ActiveVital demo (SIMULATED): scenario {scenario.name!r} seed {seed}, paradigm {options.paradigm}, "
@@ -183,7 +187,10 @@ def run_demo(options: DemoOptions) -> int:
         plan = [
             ("recorder", ["record", "-o", str(record)]),
             ("vitals", ["vitals", "--algorithm", options.algorithm]),
-            ("controller", ["controller", "--paradigm", options.paradigm, "--orientation", options.orientation]),
+            (
+                "controller",
+                ["controller", "--paradigm", options.paradigm, "--orientation", options.orientation],
+            ),
             ("arm", ["arm", "--driver", "sim"]),
             ("vision", ["vision", "--keypoints", "sim"]),
             ("camera", ["camera", "--driver", "sim"]),
@@ -195,22 +202,36 @@ def run_demo(options: DemoOptions) -> int:
             _wait_alive(bus, zs, [n for n, _ in plan], procs, options.start_timeout_s)
             subs = _watch(zs, bus, live)
             radar_args = [
-                "radar-ingest", "--driver", "sim", "--scenario", options.scenario, "--seed", str(seed),
-                "--duration", str(options.duration_s), "--speed", str(options.speed),
+                "radar-ingest",
+                "--driver",
+                "sim",
+                "--scenario",
+                options.scenario,
+                "--seed",
+                str(seed),
+                "--duration",
+                str(options.duration_s),
+                "--speed",
+                str(options.speed),
             ]
             radar = _start("radar_ingest", radar_args, env, log_dir)
             procs.append(radar)
             services.append(radar)
             _wait_alive(bus, zs, ["radar_ingest"], procs, options.start_timeout_s)
-            say(f"{'t [s]':>7} {'HR true':>8} {'HR est':>7} {'BR true':>8} {'BR est':>7} {'state':>8} {'incid.':>7}  flags")
+            say(
+                f"{'t [s]':>7} {'HR true':>8} {'HR est':>7} {'BR true':>8} {'BR est':>7} {'state':>8} {'incid.':>7}  flags"
+            )
             _run_until_done(options, live, procs, say)
             for sub in subs:
                 sub.undeclare()
     finally:
         # Sensors first so that nothing new arrives, the recorder after every producer, the router last.
-        order = [p for p in procs if p.name == "radar_ingest"] + [
-            p for p in procs if p.name not in ("radar_ingest", "recorder", "router")
-        ] + [p for p in procs if p.name == "recorder"] + [p for p in procs if p.name == "router"]
+        order = (
+            [p for p in procs if p.name == "radar_ingest"]
+            + [p for p in procs if p.name not in ("radar_ingest", "recorder", "router")]
+            + [p for p in procs if p.name == "recorder"]
+            + [p for p in procs if p.name == "router"]
+        )
         problems += _stop(order[:-2])
         problems += _stop(order[-2:-1]) + _stop(order[-1:])
 
@@ -256,7 +277,9 @@ def _run_until_done(options: DemoOptions, live: _Live, procs: list[_Proc], say) 
     while True:
         for p in procs:
             if p.popen.poll() is not None:
-                raise ActiveVitalError(f"{p.name} died during the run (code {p.popen.returncode}); see {p.log_path}")
+                raise ActiveVitalError(
+                    f"{p.name} died during the run (code {p.popen.returncode}); see {p.log_path}"
+                )
         with live.lock:
             fresh = live.estimates[printed:]
             truths = list(live.truths[-200:]) if fresh else []
@@ -313,12 +336,16 @@ def _summarise(options: DemoOptions, scenario: str, seed: int, record: Path, pro
 def _print_summary(summary: dict, say) -> None:
     a = summary["alignment"]
     say("")
-    say(f"summary (SIMULATED, scenario {summary['scenario']!r}, seed {summary['seed']}, paradigm {summary['paradigm']}):")
+    say(
+        f"summary (SIMULATED, scenario {summary['scenario']!r}, seed {summary['seed']}, paradigm {summary['paradigm']}):"
+    )
     say(
         f"  HR  MAE {_fmt(summary['hr_mae_bpm'])} bpm  RMSE {_fmt(summary['hr_rmse_bpm'])} bpm over {summary['hr_windows']} windows"
     )
     say(f"  BR  MAE {_fmt(summary['br_mae_bpm'])} /min")
-    say(f"  BI  MAE {_fmt(summary['bi_mae_s'], 6)} s  RMSE {_fmt(summary['bi_rmse_s'], 6)} s over {summary['bi_intervals']} intervals")
+    say(
+        f"  BI  MAE {_fmt(summary['bi_mae_s'], 6)} s  RMSE {_fmt(summary['bi_rmse_s'], 6)} s over {summary['bi_intervals']} intervals"
+    )
     say(
         f"  alignment: aligned={a['aligned']} time_to_align={_fmt(a['time_to_align_s'])} s  lateral={_fmt(_cm(a['lateral_error_m']))} cm "
         f"vertical={_fmt(_cm(a['vertical_error_m']))} cm depth={_fmt(_cm(a['depth_error_m']))} cm incidence={_fmt(a['incidence_deg'])} deg"

@@ -18,7 +18,9 @@ class RouterSettings(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    bus: BusSettings = Field(default_factory=lambda: BusSettings(mode="router", connect=[], listen=[DEFAULT_ENDPOINT]))
+    bus: BusSettings = Field(
+        default_factory=lambda: BusSettings(mode="router", connect=[], listen=[DEFAULT_ENDPOINT])
+    )
 
     @model_validator(mode="after")
     def _router_mode(self) -> RouterSettings:

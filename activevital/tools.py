@@ -37,7 +37,12 @@ def query_vitals(bus: BusSettings, history_s: float | None, as_json: bool, timeo
         if history_s is None:
             estimates = get(s, bus.key(Stream.VITALS_LATEST), VitalsEstimate, timeout_s=timeout_s)
         else:
-            estimates = get(s, f"{bus.key(Stream.VITALS_HISTORY)}?seconds={history_s}", VitalsEstimate, timeout_s=timeout_s)
+            estimates = get(
+                s,
+                f"{bus.key(Stream.VITALS_HISTORY)}?seconds={history_s}",
+                VitalsEstimate,
+                timeout_s=timeout_s,
+            )
     if not estimates:
         raise BusError(
             f"no answer on {bus.key(Stream.VITALS_LATEST)} within {timeout_s} s: is the vitals service running "
@@ -71,7 +76,14 @@ def show_status(bus: BusSettings, as_json: bool, timeout_s: float) -> int:
                 replies = []
             statuses[name] = replies[0] if replies else None
     if as_json:
-        print(json.dumps({n: (st.model_dump(mode="json", exclude={"header"}) if st else None) for n, st in statuses.items()}))
+        print(
+            json.dumps(
+                {
+                    n: (st.model_dump(mode="json", exclude={"header"}) if st else None)
+                    for n, st in statuses.items()
+                }
+            )
+        )
         return 0 if alive else 1
     if not alive:
         print(f"no ActiveVital service alive for robot {bus.robot_id!r} via {bus.connect}")
@@ -87,7 +99,9 @@ def show_status(bus: BusSettings, as_json: bool, timeout_s: float) -> int:
     return 0
 
 
-def import_recording(kind: str, path: Path, output: Path, cfg: Path | None = None, device: str | None = None) -> int:
+def import_recording(
+    kind: str, path: Path, output: Path, cfg: Path | None = None, device: str | None = None
+) -> int:
     """Convert a real capture (DCA1000 .bin + .cfg, or an Infineon folder) to an MCAP recording."""
     from tqdm import tqdm
 
@@ -109,7 +123,9 @@ def import_recording(kind: str, path: Path, output: Path, cfg: Path | None = Non
     except BaseException:
         partial.unlink(missing_ok=True)
         raise
-    print(f"wrote {output}: {count} frames of {config.model} ({config.num_rx} rx, {config.frame_rate_hz:.2f} Hz)")
+    print(
+        f"wrote {output}: {count} frames of {config.model} ({config.num_rx} rx, {config.frame_rate_hz:.2f} Hz)"
+    )
     return 0
 
 
@@ -119,8 +135,8 @@ def recover_recording(path: Path, output: Path | None) -> int:
     Every complete chunk is kept; what the dead recorder had not yet written out as a chunk is lost.
     """
     from mcap.exceptions import McapError
-    from mcap.stream_reader import StreamReader
     from mcap.records import Channel, Chunk, Message, Schema
+    from mcap.stream_reader import StreamReader
 
     from activevital.common.recording import RecordingWriter
 
@@ -141,7 +157,12 @@ def recover_recording(path: Path, output: Path | None) -> int:
                 elif isinstance(record, Channel):
                     channels[record.id] = record
                 elif isinstance(record, Message) and record.channel_id in channels:
-                    writer.write(channels[record.channel_id].topic, bytes(record.data), record.log_time, record.publish_time)
+                    writer.write(
+                        channels[record.channel_id].topic,
+                        bytes(record.data),
+                        record.log_time,
+                        record.publish_time,
+                    )
                     kept += 1
                 elif isinstance(record, Chunk):
                     continue
@@ -150,8 +171,16 @@ def recover_recording(path: Path, output: Path | None) -> int:
             reason = str(exc) or type(exc).__name__
         else:
             reason = ""
-    print(json.dumps({
-        "input": str(path), "output": str(target), "messages_kept": kept, "torn_tail": torn,
-        "reason": reason, "seconds": round(time.monotonic() - started, 3),
-    }))
+    print(
+        json.dumps(
+            {
+                "input": str(path),
+                "output": str(target),
+                "messages_kept": kept,
+                "torn_tail": torn,
+                "reason": reason,
+                "seconds": round(time.monotonic() - started, 3),
+            }
+        )
+    )
     return 0

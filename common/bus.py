@@ -39,11 +39,21 @@ class BusSettings(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     robot_id: str = Field(default="robot0", description="[-] robot name, the second chunk of every key")
-    mode: Literal["client", "peer", "router"] = Field(default="client", description="[enum] Zenoh session mode")
-    connect: list[str] = Field(default_factory=lambda: [DEFAULT_ENDPOINT], description="[-] endpoints to connect to")
-    listen: list[str] = Field(default_factory=list, description="[-] endpoints to listen on (router: its address)")
-    multicast_scouting: bool = Field(default=False, description="[-] Zenoh multicast scouting (off: explicit endpoints only)")
-    zenoh_config: Path | None = Field(default=None, description="[-] Zenoh JSON5 config file loaded before these settings (TLS, ACL)")
+    mode: Literal["client", "peer", "router"] = Field(
+        default="client", description="[enum] Zenoh session mode"
+    )
+    connect: list[str] = Field(
+        default_factory=lambda: [DEFAULT_ENDPOINT], description="[-] endpoints to connect to"
+    )
+    listen: list[str] = Field(
+        default_factory=list, description="[-] endpoints to listen on (router: its address)"
+    )
+    multicast_scouting: bool = Field(
+        default=False, description="[-] Zenoh multicast scouting (off: explicit endpoints only)"
+    )
+    zenoh_config: Path | None = Field(
+        default=None, description="[-] Zenoh JSON5 config file loaded before these settings (TLS, ACL)"
+    )
 
     @field_validator("robot_id")
     @classmethod
@@ -95,7 +105,9 @@ def zenoh_config(settings: BusSettings):  # -> zenoh.Config
         config = zenoh.Config()
     config.insert_json5("mode", json.dumps(settings.mode))
     config.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
-    config.insert_json5("connect/endpoints", json.dumps(settings.connect if settings.mode != "router" else []))
+    config.insert_json5(
+        "connect/endpoints", json.dumps(settings.connect if settings.mode != "router" else [])
+    )
     config.insert_json5("listen/endpoints", json.dumps(settings.listen))
     if settings.mode == "client":
         # Keep retrying the router forever instead of failing at start: systemd may start us first.
@@ -112,7 +124,9 @@ def open_session(settings: BusSettings):  # -> zenoh.Session
     except ConfigError:
         raise
     except Exception as exc:
-        raise BusError(f"cannot open a Zenoh session ({settings.mode} to {settings.connect}): {exc}") from None
+        raise BusError(
+            f"cannot open a Zenoh session ({settings.mode} to {settings.connect}): {exc}"
+        ) from None
 
 
 @contextmanager
@@ -128,7 +142,9 @@ def session(settings: BusSettings) -> Iterator[object]:
 class Publisher:
     """Typed publisher: encodes each message with the codec and puts it on one key."""
 
-    def __init__(self, zsession, full_key: str, cls: type[Message], drop_when_congested: bool = False) -> None:
+    def __init__(
+        self, zsession, full_key: str, cls: type[Message], drop_when_congested: bool = False
+    ) -> None:
         import zenoh
 
         self.key = full_key
@@ -206,7 +222,9 @@ def subscribe(
     return zsession.declare_subscriber(full_key, callback)
 
 
-def get(zsession, selector: str, cls: type[M], timeout_s: float = 2.0, payload: bytes | None = None) -> list[M]:
+def get(
+    zsession, selector: str, cls: type[M], timeout_s: float = 2.0, payload: bytes | None = None
+) -> list[M]:
     """Query ``selector`` and return every reply that decodes as ``cls`` (error replies raise BusError)."""
     replies = zsession.get(selector, timeout=timeout_s, payload=payload)
     messages: list[M] = []

@@ -62,7 +62,9 @@ def _descriptor(value: np.ndarray) -> bytes:
     cached = _descriptor_cache.get(key)
     if cached is None:
         dtype = value.dtype.str.encode()
-        cached = _U8.pack(len(dtype)) + dtype + _U8.pack(value.ndim) + struct.pack(_DIMS[value.ndim], *value.shape)
+        cached = (
+            _U8.pack(len(dtype)) + dtype + _U8.pack(value.ndim) + struct.pack(_DIMS[value.ndim], *value.shape)
+        )
         if len(_descriptor_cache) < 4096:
             _descriptor_cache[key] = cached
     return cached
@@ -123,7 +125,9 @@ def decode(payload: bytes | bytearray | memoryview, expected: type[M] | None = N
         (meta_len,) = _U32.unpack_from(data, offset)
         offset += 4
         if offset + meta_len >= size:
-            raise DecodeError(f"{cls.schema_name}: metadata length {meta_len} exceeds the payload of {size} bytes")
+            raise DecodeError(
+                f"{cls.schema_name}: metadata length {meta_len} exceeds the payload of {size} bytes"
+            )
         meta = data[offset : offset + meta_len]
         offset += meta_len
         count = data[offset]
@@ -135,11 +139,15 @@ def decode(payload: bytes | bytearray | memoryview, expected: type[M] | None = N
             dlen = data[offset]
             dtype = _DTYPES.get(data[offset + 1 : offset + 1 + dlen])
             if dtype is None:
-                raise DecodeError(f"{cls.schema_name}: array dtype {data[offset + 1 : offset + 1 + dlen]!r} is not allowed")
+                raise DecodeError(
+                    f"{cls.schema_name}: array dtype {data[offset + 1 : offset + 1 + dlen]!r} is not allowed"
+                )
             offset += 1 + dlen
             ndim = data[offset]
             if ndim > MAX_ARRAY_DIMS:
-                raise DecodeError(f"{cls.schema_name}: array with {ndim} dimensions (at most {MAX_ARRAY_DIMS})")
+                raise DecodeError(
+                    f"{cls.schema_name}: array with {ndim} dimensions (at most {MAX_ARRAY_DIMS})"
+                )
             shape = struct.unpack_from(_DIMS[ndim], data, offset + 1)
             offset += 1 + 4 * ndim
             layout.append((dtype, shape))

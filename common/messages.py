@@ -41,7 +41,9 @@ class ArraySpec:
         self.dtype_names = tuple(np.dtype(d).name for d in dtypes)
         self.ndim = ndim
 
-    def __get_pydantic_core_schema__(self, source: Any, handler: GetCoreSchemaHandler) -> core_schema.CoreSchema:
+    def __get_pydantic_core_schema__(
+        self, source: Any, handler: GetCoreSchemaHandler
+    ) -> core_schema.CoreSchema:
         return core_schema.with_info_plain_validator_function(
             self._validate, serialization=core_schema.plain_serializer_function_ser_schema(_array_summary)
         )
@@ -97,8 +99,12 @@ class Header(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    stamp_ns: int = Field(ge=0, description="[ns] sensor time of the measurement (simulated or hardware clock)")
-    frame_id: str = Field(default="", max_length=64, description="[-] coordinate frame of the geometry fields")
+    stamp_ns: int = Field(
+        ge=0, description="[ns] sensor time of the measurement (simulated or hardware clock)"
+    )
+    frame_id: str = Field(
+        default="", max_length=64, description="[-] coordinate frame of the geometry fields"
+    )
     seq: int = Field(default=0, ge=0, description="[-] per-publisher sequence number, +1 per message")
 
 
@@ -123,7 +129,9 @@ class RadarConfig(Message):
     schema_name: ClassVar[str] = "activevital.RadarConfig"
 
     radar_id: str = Field(default="radar0", description="[-] name of the radar on this robot")
-    model: str = Field(default="sim", description="[-] radar part or source, e.g. 'BGT60TR13C', 'IWR6843', 'sim'")
+    model: str = Field(
+        default="sim", description="[-] radar part or source, e.g. 'BGT60TR13C', 'IWR6843', 'sim'"
+    )
     start_frequency_hz: float = Field(gt=1e9, description="[Hz] carrier frequency at the start of the ramp")
     slope_hz_per_s: float = Field(gt=0, description="[Hz/s] chirp slope S")
     sample_rate_hz: float = Field(gt=0, description="[Hz] ADC sample rate fs")
@@ -206,7 +214,9 @@ class RadarFrame(Message):
         description="[ADC counts] samples, shape (rx, chirps, samples); complex sources interleave I/Q on the last axis"
     )
     flags: int = Field(default=0, ge=0, description="[-] RadarFrameFlags bits")
-    missing_bytes: int = Field(default=0, ge=0, description="[B] bytes of the frame that never arrived (zero-filled)")
+    missing_bytes: int = Field(
+        default=0, ge=0, description="[B] bytes of the frame that never arrived (zero-filled)"
+    )
 
 
 # --------------------------------------------------------------------------------------------------
@@ -225,7 +235,9 @@ class CameraInfo(Message):
     cx: float = Field(description="[px] principal point u")
     cy: float = Field(description="[px] principal point v")
     depth_scale_m: float = Field(default=0.001, gt=0, description="[m] metres per depth-image unit")
-    distortion: list[float] = Field(default_factory=list, max_length=14, description="[-] OpenCV distortion coefficients")
+    distortion: list[float] = Field(
+        default_factory=list, max_length=14, description="[-] OpenCV distortion coefficients"
+    )
 
 
 class Image(Message):
@@ -253,7 +265,9 @@ class Keypoints2D(Message):
     points_px: Annotated[np.ndarray, ArraySpec(("float32",), ndim=2)] = Field(
         description="[px] (17, 2) keypoint (u, v) in COCO order"
     )
-    scores: Annotated[np.ndarray, ArraySpec(("float32",), ndim=1)] = Field(description="[-] (17,) confidence 0..1")
+    scores: Annotated[np.ndarray, ArraySpec(("float32",), ndim=1)] = Field(
+        description="[-] (17,) confidence 0..1"
+    )
     box_px: tuple[float, float, float, float] = Field(description="[px] person box (u0, v0, u1, v1)")
     source: str = Field(default="sim", description="[-] keypoint source, e.g. 'sim', 'vitpose'")
 
@@ -268,11 +282,16 @@ class ChestAnchor(Message):
     v_px: float = Field(description="[px] anchor row (OpenCV v, down)")
     depth_m: float | None = Field(default=None, ge=0, description="[m] median depth around the anchor")
     point_m: Vec3 | None = Field(default=None, description="[m] anchor in the camera optical frame")
-    normal: Vec3 | None = Field(default=None, description="[-] unit chest surface normal, camera optical frame, toward the camera")
+    normal: Vec3 | None = Field(
+        default=None, description="[-] unit chest surface normal, camera optical frame, toward the camera"
+    )
     shoulder_width_px: float = Field(default=0.0, ge=0, description="[px] |x_ls - x_rs|")
     image_width: int = Field(gt=0, description="[px] width of the image")
     image_height: int = Field(gt=0, description="[px] height of the image")
-    flags: list[str] = Field(default_factory=list, description="[-] quality flags: keypoint_missing, low_score, back_view, depth_invalid, normal_invalid")
+    flags: list[str] = Field(
+        default_factory=list,
+        description="[-] quality flags: keypoint_missing, low_score, back_view, depth_invalid, normal_invalid",
+    )
 
 
 # --------------------------------------------------------------------------------------------------
@@ -286,7 +305,9 @@ class ArmCommand(Message):
 
     position_m: Vec3 = Field(description="[m] target radar position, base frame")
     yaw_rad: float = Field(default=0.0, description="[rad] target boresight yaw about base z")
-    pitch_rad: float = Field(default=0.0, description="[rad] target boresight pitch (positive tilts boresight down)")
+    pitch_rad: float = Field(
+        default=0.0, description="[rad] target boresight pitch (positive tilts boresight down)"
+    )
     max_speed_m_s: float = Field(default=0.10, gt=0, description="[m/s] speed limit for this move")
     stop: bool = Field(default=False, description="[-] true: hold the current pose, ignore the target")
 
@@ -303,7 +324,9 @@ class ArmState(Message):
     moving: bool = Field(default=False, description="[-] true while the mount moves")
     estopped: bool = Field(default=False, description="[-] true while the emergency stop holds")
     last_command_seq: int = Field(default=-1, description="[-] seq of the last accepted command")
-    rejected_commands: int = Field(default=0, ge=0, description="[-] commands refused (stale, estop, out of bounds)")
+    rejected_commands: int = Field(
+        default=0, ge=0, description="[-] commands refused (stale, estop, out of bounds)"
+    )
 
 
 class ControllerState(str, Enum):
@@ -325,14 +348,26 @@ class ControllerStatus(Message):
 
     state: ControllerState = Field(description="[enum] alignment state")
     paradigm: Literal["static", "proximity", "active"] = Field(description="[enum] controller mode")
-    error_px: tuple[float, float] | None = Field(default=None, description="[px] (e_x, e_y) with e_y positive up")
-    lateral_error_m: float | None = Field(default=None, description="[m] chest anchor offset across the boresight, left positive")
-    vertical_error_m: float | None = Field(default=None, description="[m] chest anchor offset across the boresight, up positive")
+    error_px: tuple[float, float] | None = Field(
+        default=None, description="[px] (e_x, e_y) with e_y positive up"
+    )
+    lateral_error_m: float | None = Field(
+        default=None, description="[m] chest anchor offset across the boresight, left positive"
+    )
+    vertical_error_m: float | None = Field(
+        default=None, description="[m] chest anchor offset across the boresight, up positive"
+    )
     depth_error_m: float | None = Field(default=None, description="[m] D_t - D_ref")
-    incidence_deg: float | None = Field(default=None, ge=0, le=180, description="[deg] estimated angle between boresight and chest normal")
+    incidence_deg: float | None = Field(
+        default=None, ge=0, le=180, description="[deg] estimated angle between boresight and chest normal"
+    )
     aligned: bool = Field(default=False, description="[-] inside the dead band on every axis")
-    arm_moving: bool = Field(default=False, description="[-] a move was commanded in this step or the arm reports motion")
-    clipped: list[str] = Field(default_factory=list, description="[-] safety limits that clipped this step's command")
+    arm_moving: bool = Field(
+        default=False, description="[-] a move was commanded in this step or the arm reports motion"
+    )
+    clipped: list[str] = Field(
+        default_factory=list, description="[-] safety limits that clipped this step's command"
+    )
 
 
 class EStop(Message):
@@ -357,17 +392,28 @@ class VitalsEstimate(Message):
     window_start_ns: int = Field(ge=0, description="[ns] stamp of the first frame in the window")
     window_end_ns: int = Field(ge=0, description="[ns] stamp of the last frame in the window")
     hr_bpm: float | None = Field(default=None, ge=0, description="[bpm] heart rate, None when not valid")
-    br_bpm: float | None = Field(default=None, ge=0, description="[breaths/min] breathing rate, None when not valid")
-    breath_peak_times_ns: list[int] = Field(default_factory=list, description="[ns] detected breath peak stamps in the window")
-    breath_intervals_s: list[float] = Field(default_factory=list, description="[s] intervals between consecutive breath peaks")
+    br_bpm: float | None = Field(
+        default=None, ge=0, description="[breaths/min] breathing rate, None when not valid"
+    )
+    breath_peak_times_ns: list[int] = Field(
+        default_factory=list, description="[ns] detected breath peak stamps in the window"
+    )
+    breath_intervals_s: list[float] = Field(
+        default_factory=list, description="[s] intervals between consecutive breath peaks"
+    )
     range_bin: int = Field(ge=0, description="[-] chest range bin used")
     range_m: float = Field(ge=0, description="[m] range of the chest bin")
     hr_quality_db: float | None = Field(default=None, description="[dB] heart spectral peak-to-floor ratio")
-    br_quality_db: float | None = Field(default=None, description="[dB] respiration spectral peak-to-floor ratio")
+    br_quality_db: float | None = Field(
+        default=None, description="[dB] respiration spectral peak-to-floor ratio"
+    )
     hr_valid: bool = Field(default=False, description="[-] HR can be trusted")
     br_valid: bool = Field(default=False, description="[-] BR can be trusted")
     motion: bool = Field(default=False, description="[-] body or arm motion corrupted part of the window")
-    flags: list[str] = Field(default_factory=list, description="[-] reasons for invalidity: low_quality, motion, arm_motion, gap, zeros, saturated, stuck_rx")
+    flags: list[str] = Field(
+        default_factory=list,
+        description="[-] reasons for invalidity: low_quality, motion, arm_motion, gap, zeros, saturated, stuck_rx",
+    )
     frames: int = Field(ge=0, description="[-] frames in the window")
 
 
@@ -379,8 +425,12 @@ class VitalsWaveform(Message):
     algorithm: str = Field(description="[-] algorithm that produced the waveform")
     window_start_ns: int = Field(ge=0, description="[ns] stamp of the first sample")
     sample_rate_hz: float = Field(gt=0, description="[Hz] waveform sample rate")
-    breath_mm: Annotated[np.ndarray, ArraySpec(("float32",), ndim=1)] = Field(description="[mm] respiration waveform")
-    heart_mm: Annotated[np.ndarray, ArraySpec(("float32",), ndim=1)] = Field(description="[mm] cardiac waveform")
+    breath_mm: Annotated[np.ndarray, ArraySpec(("float32",), ndim=1)] = Field(
+        description="[mm] respiration waveform"
+    )
+    heart_mm: Annotated[np.ndarray, ArraySpec(("float32",), ndim=1)] = Field(
+        description="[mm] cardiac waveform"
+    )
 
 
 class SimTruth(Message):
@@ -390,16 +440,29 @@ class SimTruth(Message):
 
     scenario: str = Field(description="[-] scenario name")
     seed: int = Field(description="[-] scenario seed")
-    br_bpm: float = Field(ge=0, description="[breaths/min] instantaneous breathing rate (60 / current breath interval)")
-    hr_bpm: float = Field(ge=0, description="[bpm] instantaneous heart rate (60 / current inter-beat interval)")
-    breath_peak_times_ns: list[int] = Field(default_factory=list, description="[ns] breath peaks (end of inhalation) since the previous truth message")
-    beat_times_ns: list[int] = Field(default_factory=list, description="[ns] heartbeats since the previous truth message")
+    br_bpm: float = Field(
+        ge=0, description="[breaths/min] instantaneous breathing rate (60 / current breath interval)"
+    )
+    hr_bpm: float = Field(
+        ge=0, description="[bpm] instantaneous heart rate (60 / current inter-beat interval)"
+    )
+    breath_peak_times_ns: list[int] = Field(
+        default_factory=list,
+        description="[ns] breath peaks (end of inhalation) since the previous truth message",
+    )
+    beat_times_ns: list[int] = Field(
+        default_factory=list, description="[ns] heartbeats since the previous truth message"
+    )
     chest_point_m: Vec3 = Field(description="[m] true chest anchor, base frame")
     chest_normal: Vec3 = Field(description="[-] true outward chest normal, base frame")
     radar_position_m: Vec3 = Field(description="[m] radar position used for this instant, base frame")
     range_m: float = Field(ge=0, description="[m] radar to chest anchor distance")
-    incidence_deg: float = Field(ge=0, le=180, description="[deg] angle between boresight and the chest normal (reversed)")
-    off_axis_deg: float = Field(default=0.0, ge=0, le=180, description="[deg] angle between boresight and the line to the chest")
+    incidence_deg: float = Field(
+        ge=0, le=180, description="[deg] angle between boresight and the chest normal (reversed)"
+    )
+    off_axis_deg: float = Field(
+        default=0.0, ge=0, le=180, description="[deg] angle between boresight and the line to the chest"
+    )
     body_moving: bool = Field(default=False, description="[-] a random body movement is in progress")
 
 
@@ -416,7 +479,9 @@ class SimClock(Message):
     speed: float = Field(gt=0, le=1000, description="[-] simulated seconds per wall-clock second")
     duration_s: float = Field(gt=0, description="[s] scenario duration; drivers stop producing after it")
     scenario: str = Field(description="[-] scenario name")
-    scenario_json: str = Field(description="[-] the scenario, as JSON, so that every driver simulates the same world")
+    scenario_json: str = Field(
+        description="[-] the scenario, as JSON, so that every driver simulates the same world"
+    )
 
 
 # --------------------------------------------------------------------------------------------------
@@ -431,9 +496,13 @@ class Status(Message):
     service: str = Field(description="[-] service name")
     state: Literal["starting", "running", "stopping", "error"] = Field(description="[enum] life-cycle state")
     uptime_s: float = Field(ge=0, description="[s] wall time since start")
-    counters: dict[str, int] = Field(default_factory=dict, description="[-] counters: received, published, rejected_<key>, ...")
+    counters: dict[str, int] = Field(
+        default_factory=dict, description="[-] counters: received, published, rejected_<key>, ..."
+    )
     last_error: str | None = Field(default=None, description="[-] the last error, if any")
-    detail: dict[str, str] = Field(default_factory=dict, description="[-] service-specific facts (driver, algorithm, ...)")
+    detail: dict[str, str] = Field(
+        default_factory=dict, description="[-] service-specific facts (driver, algorithm, ...)"
+    )
 
 
 ALL_MESSAGES: tuple[type[Message], ...] = (

@@ -66,7 +66,9 @@ class RecordingWriter:
     def __exit__(self, *exc: object) -> None:
         self.finish()
 
-    def write(self, full_key: str, payload: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
+    def write(
+        self, full_key: str, payload: bytes, log_time_ns: int, publish_time_ns: int | None = None
+    ) -> None:
         """Record one encoded message received on ``full_key``.
 
         Raises :class:`DecodeError` for a payload that is not an ActiveVital message of a known
@@ -191,7 +193,9 @@ def read_recording(
                     payload=bytes(record.data),
                 )
         except (McapError, ValueError, EOFError, OSError) as exc:
-            raise RecordingError(f"{p}: recording is damaged ({exc}); try `activevital recover {p}`") from None
+            raise RecordingError(
+                f"{p}: recording is damaged ({exc}); try `activevital recover {p}`"
+            ) from None
     finally:
         f.close()
 
@@ -203,7 +207,9 @@ def summary(path: str | Path) -> dict[str, Any]:
     try:
         s = reader.get_summary()
         if s is None or s.statistics is None:
-            raise RecordingError(f"{p}: recording has no summary (unfinished?); try `activevital recover {p}`")
+            raise RecordingError(
+                f"{p}: recording has no summary (unfinished?); try `activevital recover {p}`"
+            )
         stats = s.statistics
         channels = {
             ch.topic: {

@@ -52,7 +52,9 @@ class ServiceContext:
         self._lock = threading.Lock()
 
     # -- declarations ------------------------------------------------------------------------------
-    def publisher(self, stream: Stream | str, cls: type[Message], drop_when_congested: bool = False) -> Publisher:
+    def publisher(
+        self, stream: Stream | str, cls: type[Message], drop_when_congested: bool = False
+    ) -> Publisher:
         """A typed publisher on this robot's ``stream``."""
         pub = Publisher(self.session, self.bus.key(stream), cls, drop_when_congested)
         self._declared.append(pub)

@@ -103,7 +103,9 @@ def build_settings(
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"]) or "(root)"
-        raise ConfigError(f"{service} settings ({source}, environment, command line): {where}: {first['msg']}") from None
+        raise ConfigError(
+            f"{service} settings ({source}, environment, command line): {where}: {first['msg']}"
+        ) from None
 
 
 def _drop_none(values: dict[str, Any]) -> dict[str, Any]:

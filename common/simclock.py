@@ -36,7 +36,9 @@ def serve_clock(ctx: ServiceContext, clock: SimClock) -> None:
     ctx.publisher(Stream.SIM_CLOCK, SimClock).put(clock)
 
 
-def make_clock(scenario_name: str, scenario_json: str, duration_s: float, speed: float, lead_s: float = 0.5) -> SimClock:
+def make_clock(
+    scenario_name: str, scenario_json: str, duration_s: float, speed: float, lead_s: float = 0.5
+) -> SimClock:
     """A clock whose sensor time 0 is ``lead_s`` wall seconds from now."""
     return SimClock(
         header=Header(stamp_ns=0, frame_id="sim"),

@@ -65,7 +65,9 @@ _WANTED = {
 def load_run(path: str | Path, robot_id: str | None = None) -> Run:
     """Read the streams evaluation needs from a recording (one robot: the first one seen, or ``robot_id``)."""
     run = Run(Path(path))
-    for recorded in read_recording(path, ["activevital/*/" + s for s in _WANTED] + ["activevital/*/radar/frames"]):
+    for recorded in read_recording(
+        path, ["activevital/*/" + s for s in _WANTED] + ["activevital/*/radar/frames"]
+    ):
         robot = recorded.key.split("/")[1]
         if robot_id is not None and robot != robot_id:
             continue
@@ -118,19 +120,34 @@ def recompute(run: Run, algorithm: str | None = None, window_s: float | None = N
 
 def compare_with_live(recomputed: list[VitalsEstimate], live: list[VitalsEstimate]) -> dict[str, Any]:
     """How the recomputed estimates compare with those recorded live (same windows, same numbers)."""
-    fields = ("window_start_ns", "window_end_ns", "hr_bpm", "br_bpm", "breath_peak_times_ns", "range_bin", "hr_valid", "br_valid")
+    fields = (
+        "window_start_ns",
+        "window_end_ns",
+        "hr_bpm",
+        "br_bpm",
+        "breath_peak_times_ns",
+        "range_bin",
+        "hr_valid",
+        "br_valid",
+    )
     live_by_end = {e.window_end_ns: e for e in live}
     same = sum(
         1
         for e in recomputed
-        if e.window_end_ns in live_by_end and all(getattr(e, f) == getattr(live_by_end[e.window_end_ns], f) for f in fields)
+        if e.window_end_ns in live_by_end
+        and all(getattr(e, f) == getattr(live_by_end[e.window_end_ns], f) for f in fields)
     )
-    return {"live_windows": len(live), "recomputed_windows": len(recomputed), "identical_windows": same, "identical": same == len(live) == len(recomputed)}
+    return {
+        "live_windows": len(live),
+        "recomputed_windows": len(recomputed),
+        "identical_windows": same,
+        "identical": same == len(live) == len(recomputed),
+    }
 
 
 def score_run(run: Run, estimates: list[VitalsEstimate] | None = None) -> dict[str, Any]:
     """The paper's metrics of ``estimates`` (default: the recorded live ones) against the recorded truth."""
-    from activevital.evaluation.protocol import evaluate, estimates_only
+    from activevital.evaluation.protocol import estimates_only, evaluate
 
     chosen = run.estimates if estimates is None else estimates
     if not run.truths:
@@ -168,7 +185,9 @@ def geometry_errors(truth: SimTruth, arm: ArmState, d_ref_m: float) -> dict[str,
     }
 
 
-def alignment_summary(run: Run, d_ref_m: float = D_REF_DEFAULT_M, final_window_s: float = 2.0) -> dict[str, Any]:
+def alignment_summary(
+    run: Run, d_ref_m: float = D_REF_DEFAULT_M, final_window_s: float = 2.0
+) -> dict[str, Any]:
     """The demo's ``alignment`` block: did the controller reach hold, how fast, and the final exact errors."""
     first_anchor = next((a.header.stamp_ns for a in run.anchors if a.valid), None)
     first_hold = next((s.header.stamp_ns for s in run.statuses if s.state == ControllerState.HOLD), None)
@@ -250,7 +269,11 @@ def evaluate_recording(
     else:
         report.update(estimates_only(estimates))
     if run.estimates:
-        report["replay"] = compare_with_live(estimates, run.estimates) if algorithm in (None, run.estimates[0].algorithm) else None
+        report["replay"] = (
+            compare_with_live(estimates, run.estimates)
+            if algorithm in (None, run.estimates[0].algorithm)
+            else None
+        )
     if run.statuses:
         report["alignment"] = alignment_summary(run)
     return report

@@ -22,7 +22,12 @@ def _bus(endpoint: str) -> BusSettings:
 
 def test_defaults_are_safe() -> None:
     s = BusSettings()
-    assert s.mode == "client" and s.connect == ["tcp/127.0.0.1:7447"] and s.listen == [] and not s.multicast_scouting
+    assert (
+        s.mode == "client"
+        and s.connect == ["tcp/127.0.0.1:7447"]
+        and s.listen == []
+        and not s.multicast_scouting
+    )
     config = zenoh_config(s)
     assert config.get_json("scouting/multicast/enabled") == "false"
     assert config.get_json("listen/endpoints") == "[]"
@@ -38,7 +43,9 @@ def test_typed_publish_subscribe_between_two_sessions(router_endpoint: str) -> N
     rejects = RejectLog()
     frame = next(x for x in sample_messages() if isinstance(x, m.RadarFrame))
     with session(bus) as a, session(bus) as b:
-        sub = subscribe(b, bus.key("radar/frames"), m.RadarFrame, lambda k, msg: received.append((k, msg)), rejects)
+        sub = subscribe(
+            b, bus.key("radar/frames"), m.RadarFrame, lambda k, msg: received.append((k, msg)), rejects
+        )
         pub = Publisher(a, bus.key("radar/frames"), m.RadarFrame)
 
         def deliver() -> bool:
@@ -64,13 +71,22 @@ def test_queryable_and_get(router_endpoint: str) -> None:
     bus = _bus(router_endpoint)
     estimate = next(x for x in sample_messages() if isinstance(x, m.VitalsEstimate))
     with session(bus) as a, session(bus) as b:
-        q = a.declare_queryable(bus.key("vitals/latest"), lambda query: query.reply(bus.key("vitals/latest"), codec.encode(estimate)))
+        q = a.declare_queryable(
+            bus.key("vitals/latest"),
+            lambda query: query.reply(bus.key("vitals/latest"), codec.encode(estimate)),
+        )
         e = a.declare_queryable(bus.key("vitals/broken"), lambda query: query.reply_err("no window yet"))
         got: list[m.VitalsEstimate] = []
-        wait_for(lambda: bool(got.extend(get(b, bus.key("vitals/latest"), m.VitalsEstimate, 1.0)) or got), 10.0, "a query answer")
+        wait_for(
+            lambda: bool(got.extend(get(b, bus.key("vitals/latest"), m.VitalsEstimate, 1.0)) or got),
+            10.0,
+            "a query answer",
+        )
         assert got[0].hr_bpm == estimate.hr_bpm
         with pytest.raises(BusError, match="no window yet"):
-            wait_for(lambda: bool(get(b, bus.key("vitals/broken"), m.VitalsEstimate, 1.0)), 5.0, "an error reply")
+            wait_for(
+                lambda: bool(get(b, bus.key("vitals/broken"), m.VitalsEstimate, 1.0)), 5.0, "an error reply"
+            )
         q.undeclare()
         e.undeclare()
 
@@ -80,7 +96,11 @@ def test_liveliness_appears_and_disappears(router_endpoint: str) -> None:
     token_key = liveliness_key("t1", "vitals")
 
     def alive(s) -> set[str]:
-        return {str(r.ok.key_expr) for r in s.liveliness().get(liveliness_key("t1", "*"), timeout=1.0) if r.ok is not None}
+        return {
+            str(r.ok.key_expr)
+            for r in s.liveliness().get(liveliness_key("t1", "*"), timeout=1.0)
+            if r.ok is not None
+        }
 
     with session(bus) as watcher:
         with session(bus) as service:
@@ -105,6 +125,8 @@ def test_subscriber_survives_a_handler_that_raises(router_endpoint: str) -> None
     with session(bus) as a, session(bus) as b:
         sub = subscribe(b, bus.key("arm/estop"), m.EStop, handler, rejects)
         pub = Publisher(a, bus.key("arm/estop"), m.EStop)
-        wait_for(lambda: (pub.put(m.EStop(header=header(), engaged=True)), done.is_set())[1], 10.0, "a second call")
+        wait_for(
+            lambda: (pub.put(m.EStop(header=header(), engaged=True)), done.is_set())[1], 10.0, "a second call"
+        )
         sub.undeclare()
     assert rejects.total >= 1

@@ -41,7 +41,9 @@ def test_every_message_type_has_a_sample_and_units() -> None:
         assert cls.schema_name.startswith("activevital.")
         for name, info in cls.model_fields.items():
             if name != "header":
-                assert info.description and info.description.startswith("["), f"{cls.__name__}.{name} lacks a unit"
+                assert info.description and info.description.startswith("["), (
+                    f"{cls.__name__}.{name} lacks a unit"
+                )
 
 
 def test_arrays_travel_as_raw_bytes() -> None:
@@ -61,7 +63,9 @@ def test_non_contiguous_and_big_endian_arrays_encode_as_their_values() -> None:
 
 def test_wrong_schema_is_refused_with_names() -> None:
     payload = codec.encode(m.EStop(header=header(), engaged=False))
-    with pytest.raises(SchemaMismatchError, match="expected activevital.RadarFrame v1, got activevital.EStop v1"):
+    with pytest.raises(
+        SchemaMismatchError, match="expected activevital.RadarFrame v1, got activevital.EStop v1"
+    ):
         codec.decode(payload, m.RadarFrame)
 
 
@@ -83,14 +87,22 @@ def test_shape_that_disagrees_with_bytes_is_refused() -> None:
 
 
 def test_nan_and_out_of_range_values_are_refused() -> None:
-    payload = codec.encode(m.ArmState(header=header(), position_m=(1.0, 2.0, 3.0), yaw_rad=0.0, pitch_rad=0.0))
+    payload = codec.encode(
+        m.ArmState(header=header(), position_m=(1.0, 2.0, 3.0), yaw_rad=0.0, pitch_rad=0.0)
+    )
     bad = payload.replace(b'"yaw_rad":0.0', b'"yaw_rad":NaN')
     with pytest.raises(DecodeError):
         codec.decode(bad, m.ArmState)
     with pytest.raises(ValueError):
         m.Header(stamp_ns=-1)
-    wave = m.VitalsWaveform(header=header(), algorithm="a", window_start_ns=0, sample_rate_hz=20.0,
-                            breath_mm=np.zeros(4, np.float32), heart_mm=np.zeros(4, np.float32))
+    wave = m.VitalsWaveform(
+        header=header(),
+        algorithm="a",
+        window_start_ns=0,
+        sample_rate_hz=20.0,
+        breath_mm=np.zeros(4, np.float32),
+        heart_mm=np.zeros(4, np.float32),
+    )
     raw = bytearray(codec.encode(wave))
     raw[-4:] = np.array([np.nan], np.float32).tobytes()
     with pytest.raises(DecodeError, match="NaN"):

@@ -265,8 +265,8 @@ def test_hold_gives_way_to_realign_only_after_the_drift_lasts():
     controller = Controller(settings, CAMERA)
     run_loop(controller, arm, chest, facing_normal(0.0), seconds=3.0)
     assert controller.state is ControllerState.HOLD
-    moved = chest + np.array([0.0, 0.05, 0.0])
-    # Continue the loop from the arm's pose with the chest 5 cm to the left.
+    # The person moves 8 cm to the left: beyond anchor_jump_m, so the average restarts at once.
+    moved = chest + np.array([0.0, 0.08, 0.0])
     t0 = 3_020 * MS
     states = []
     for k in range(60):

@@ -21,10 +21,21 @@ from activevital.common.recording import MESSAGE_ENCODING, RecordingWriter, read
 from .conftest import REPO, sample_messages
 
 STREAM_OF = {
-    m.RadarConfig: "radar/config", m.RadarFrame: "radar/frames", m.CameraInfo: "camera/info", m.Image: "camera/depth",
-    m.Keypoints2D: "vision/keypoints", m.ChestAnchor: "vision/chest", m.ArmCommand: "arm/command", m.ArmState: "arm/state",
-    m.EStop: "arm/estop", m.ControllerStatus: "controller/status", m.VitalsEstimate: "vitals/estimate",
-    m.VitalsWaveform: "vitals/waveform", m.SimTruth: "sim/truth", m.SimClock: "sim/clock", m.Status: "vitals/status",
+    m.RadarConfig: "radar/config",
+    m.RadarFrame: "radar/frames",
+    m.CameraInfo: "camera/info",
+    m.Image: "camera/depth",
+    m.Keypoints2D: "vision/keypoints",
+    m.ChestAnchor: "vision/chest",
+    m.ArmCommand: "arm/command",
+    m.ArmState: "arm/state",
+    m.EStop: "arm/estop",
+    m.ControllerStatus: "controller/status",
+    m.VitalsEstimate: "vitals/estimate",
+    m.VitalsWaveform: "vitals/waveform",
+    m.SimTruth: "sim/truth",
+    m.SimClock: "sim/clock",
+    m.Status: "vitals/status",
 }
 
 
@@ -85,7 +96,9 @@ def test_array_bytes_are_stored_raw_and_compressed(tmp_path: Path) -> None:
 
 def test_a_second_type_on_one_key_is_refused_and_junk_is_not_recorded(tmp_path: Path) -> None:
     with RecordingWriter(tmp_path / "x.mcap") as writer:
-        writer.write_message("activevital/r1/arm/estop", m.EStop(header=m.Header(stamp_ns=1), engaged=True), 1)
+        writer.write_message(
+            "activevital/r1/arm/estop", m.EStop(header=m.Header(stamp_ns=1), engaged=True), 1
+        )
         with pytest.raises(RecordingError, match="already records activevital.EStop"):
             writer.write_message("activevital/r1/arm/estop", sample_messages()[6], 2)
         with pytest.raises(DecodeError):
@@ -96,10 +109,16 @@ def test_key_filter_and_time_bounds(tmp_path: Path) -> None:
     path = tmp_path / "all.mcap"
     written = _write_all(path)
     vitals = list(read_recording(path, "activevital/*/vitals/**"))
-    assert {r.key for r in vitals} == {key("r1", "vitals/estimate"), key("r1", "vitals/waveform"), key("r1", "vitals/status")}
+    assert {r.key for r in vitals} == {
+        key("r1", "vitals/estimate"),
+        key("r1", "vitals/waveform"),
+        key("r1", "vitals/status"),
+    }
     bounded = list(read_recording(path, start_ns=1_000 + 10 * 5, end_ns=1_000 + 10 * 9))
     assert len(bounded) == 4
-    assert key_matches("activevital/**", "activevital/a/b/c") and not key_matches("activevital/*/x", "activevital/a/b/x")
+    assert key_matches("activevital/**", "activevital/a/b/c") and not key_matches(
+        "activevital/*/x", "activevital/a/b/x"
+    )
     assert len(written) == 3 * len(STREAM_OF)
 
 
@@ -121,10 +140,18 @@ def test_official_typescript_reader_reads_the_recording(tmp_path: Path) -> None:
         pytest.skip("run `npm ci --prefix tests/js` to install @mcap/core (the test command does)")
     path = tmp_path / "all.mcap"
     written = _write_all(path)
-    out = subprocess.run(["node", str(NODE_DIR / "read_mcap.mjs"), str(path)], capture_output=True, text=True, timeout=60, check=True)
+    out = subprocess.run(
+        ["node", str(NODE_DIR / "read_mcap.mjs"), str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
     result = json.loads(out.stdout)
     assert result["profile"] == "activevital"
     assert result["total"] == len(written)
     assert {c["topic"] for c in result["channels"]} == {k for k, _ in written}
     assert all(c["bad_magic"] == 0 and c["messages"] == 3 for c in result["channels"])
-    assert all(s["encoding"] == "jsonschema" and s["schema_name_in_data"] == s["name"] for s in result["schemas"])
+    assert all(
+        s["encoding"] == "jsonschema" and s["schema_name_in_data"] == s["name"] for s in result["schemas"]
+    )

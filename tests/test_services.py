@@ -20,10 +20,16 @@ SERVICES = {
     "vitals": (["vitals"], ["radar/config", "radar/frames", "vision/chest", "controller/status"]),
     "controller": (["controller"], ["camera/info", "vision/chest", "arm/state"]),
     "arm": (["arm", "--driver", "sim"], ["arm/command", "arm/estop"]),
-    "vision": (["vision", "--keypoints", "sim"], ["camera/info", "camera/color", "camera/depth", "arm/state"]),
+    "vision": (
+        ["vision", "--keypoints", "sim"],
+        ["camera/info", "camera/color", "camera/depth", "arm/state"],
+    ),
     "camera": (["camera", "--driver", "sim"], ["arm/state"]),
     "recorder": (["record", "-o", "{tmp}/rec.mcap"], ["radar/frames", "vision/chest"]),
-    "radar_ingest": (["radar-ingest", "--driver", "sim", "--scenario", "aligned", "--duration", "5"], ["arm/state"]),
+    "radar_ingest": (
+        ["radar-ingest", "--driver", "sim", "--scenario", "aligned", "--duration", "5"],
+        ["arm/state"],
+    ),
 }
 
 
@@ -31,7 +37,9 @@ def bad_payloads() -> list[bytes]:
     """Random bytes, a truncated message, a wrong schema, a wrong version, a NaN, a lying array shape."""
     rng = np.random.default_rng(1)
     state = codec.encode(m.ArmState(header=header(), position_m=(0.1, 0.2, 0.3), yaw_rad=0.0, pitch_rad=0.0))
-    frame = codec.encode(m.RadarFrame(header=header(), config_id="x", frame_index=1, adc=np.zeros((3, 4, 8), np.int16)))
+    frame = codec.encode(
+        m.RadarFrame(header=header(), config_id="x", frame_index=1, adc=np.zeros((3, 4, 8), np.int16))
+    )
     wrong_version = bytearray(state)
     wrong_version[5 + wrong_version[4]] = 9
     return [
@@ -46,7 +54,11 @@ def bad_payloads() -> list[bytes]:
 
 
 def _alive(s, robot: str) -> set[str]:
-    return {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in s.liveliness().get(liveliness_key(robot, "*"), timeout=1.0) if r.ok is not None}
+    return {
+        str(r.ok.key_expr).rsplit("/", 1)[-1]
+        for r in s.liveliness().get(liveliness_key(robot, "*"), timeout=1.0)
+        if r.ok is not None
+    }
 
 
 def _status(s, robot: str, name: str) -> m.Status | None:
@@ -55,7 +67,9 @@ def _status(s, robot: str, name: str) -> m.Status | None:
 
 
 @pytest.mark.parametrize("name", list(SERVICES))
-def test_service_survives_bad_input_and_stops_on_sigterm(name: str, router_endpoint: str, tmp_path: Path) -> None:
+def test_service_survives_bad_input_and_stops_on_sigterm(
+    name: str, router_endpoint: str, tmp_path: Path
+) -> None:
     robot = f"svc_{name}"
     args, streams = SERVICES[name]
     args = [a.replace("{tmp}", str(tmp_path)) for a in args]
@@ -75,9 +89,13 @@ def test_service_survives_bad_input_and_stops_on_sigterm(name: str, router_endpo
                     for payload in payloads:
                         s.put(key(robot, stream), payload)
                 st = _status(s, robot, name)
-                return st is not None and all(st.counters.get(f"rejected:{x}", 0) >= len(payloads) - 1 for x in streams)
+                return st is not None and all(
+                    st.counters.get(f"rejected:{x}", 0) >= len(payloads) - 1 for x in streams
+                )
 
-            wait_for(every_stream_rejects, 30.0, f"{name} to count the bad samples on {streams}", interval_s=0.5)
+            wait_for(
+                every_stream_rejects, 30.0, f"{name} to count the bad samples on {streams}", interval_s=0.5
+            )
             assert proc.poll() is None, f"{name} died on bad input:\n{(tmp_path / 'log.txt').read_text()}"
             last = _status(s, robot, name)
             assert last is not None and last.last_error
@@ -96,7 +114,10 @@ def test_bad_settings_give_one_clear_line_and_no_traceback(tmp_path: Path) -> No
     bad = tmp_path / "vitals.json"
     bad.write_text('{"pipeline": {"window_s": -3}}')
     out = subprocess.run(
-        ["python", "-m", "activevital.cli", "vitals", "--config", str(bad)], capture_output=True, text=True, timeout=60
+        ["python", "-m", "activevital.cli", "vitals", "--config", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert out.returncode == 2
     assert "Traceback" not in out.stderr

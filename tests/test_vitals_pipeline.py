@@ -8,8 +8,8 @@ import pytest
 from activevital.common.messages import (
     SPEED_OF_LIGHT_M_S,
     ChestAnchor,
-    ControllerStatus,
     ControllerState,
+    ControllerStatus,
     Header,
     RadarConfig,
     RadarFrame,

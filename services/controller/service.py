@@ -23,7 +23,9 @@ class ControllerServiceSettings(BaseModel):
 
     bus: BusSettings = Field(default_factory=BusSettings)
     control: ControllerSettings = Field(default_factory=ControllerSettings)
-    tick_hz: float = Field(default=10.0, gt=0, description="[Hz] steps between anchors, in arm-state sensor time")
+    tick_hz: float = Field(
+        default=10.0, gt=0, description="[Hz] steps between anchors, in arm-state sensor time"
+    )
 
 
 def main(settings: ControllerServiceSettings) -> int:
@@ -45,7 +47,9 @@ def main(settings: ControllerServiceSettings) -> int:
             nonlocal last_step_ns, seq
             command, status = controller.step(now_ns)
             if command is not None:
-                commands.put(command.model_copy(update={"header": command.header.model_copy(update={"seq": seq})}))
+                commands.put(
+                    command.model_copy(update={"header": command.header.model_copy(update={"seq": seq})})
+                )
                 ctx.count("commands")
             statuses.put(status.model_copy(update={"header": status.header.model_copy(update={"seq": seq})}))
             seq += 1

@@ -27,11 +27,15 @@ class RadarIngestSettings(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     bus: BusSettings = Field(default_factory=BusSettings)
-    driver: Literal["sim", "dca1000", "infineon", "file"] = Field(default="sim", description="[enum] radar source")
+    driver: Literal["sim", "dca1000", "infineon", "file"] = Field(
+        default="sim", description="[enum] radar source"
+    )
     radar_id: str = Field(default="radar0", description="[-] name of this radar")
     scenario: str = Field(default="aligned", description="[-] sim: built-in scenario name or JSON file")
     seed: int | None = Field(default=None, description="[-] sim: override the scenario's seed")
-    duration_s: float | None = Field(default=None, gt=0, description="[s] sim: override the scenario's duration")
+    duration_s: float | None = Field(
+        default=None, gt=0, description="[s] sim: override the scenario's duration"
+    )
     speed: float = Field(default=1.0, gt=0, le=1000, description="[-] sim: simulated seconds per wall second")
     truth_rate_hz: float = Field(default=10.0, gt=0, description="[Hz] sim: sim/truth rate")
     cfg: Path | None = Field(default=None, description="[-] dca1000/file: TI mmWave .cfg file")
@@ -79,7 +83,9 @@ def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
     from activevital.sim.world import World
 
     scenario = load_scenario(settings.scenario)
-    updates = {k: v for k, v in {"seed": settings.seed, "duration_s": settings.duration_s}.items() if v is not None}
+    updates = {
+        k: v for k, v in {"seed": settings.seed, "duration_s": settings.duration_s}.items() if v is not None
+    }
     if updates:
         scenario = scenario.model_copy(update=updates)
     world = World(scenario)
@@ -94,7 +100,11 @@ def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
     ctx.detail["seed"] = str(scenario.seed)
 
     start = scenario.arm.start_position_m
-    pose = Pose(tuple(start), yaw_rad=_deg(scenario.arm.start_yaw_deg), pitch_rad=_deg(getattr(scenario.arm, "start_pitch_deg", 0.0)))
+    pose = Pose(
+        tuple(start),
+        yaw_rad=_deg(scenario.arm.start_yaw_deg),
+        pitch_rad=_deg(getattr(scenario.arm, "start_pitch_deg", 0.0)),
+    )
     period = config.frame_period_s
     n_frames = int(scenario.duration_s / period)
     truth_period = 1.0 / settings.truth_rate_hz
@@ -166,7 +176,11 @@ def _now_ns() -> int:
     return time.time_ns()
 
 
-def _stream_frames(ctx: ServiceContext, config: RadarConfig, frames, paced: bool) -> None:
+def _stream_frames(
+    ctx: ServiceContext, config: RadarConfig, frames, paced: bool, counters: dict[str, int] | None = None
+) -> None:
+    """Publish ``config`` then every frame (paced by the frames' stamps for files); driver counters
+    are copied into the service's status as they change."""
     import time
 
     pub = _Pub(ctx, config)
@@ -181,35 +195,42 @@ def _stream_frames(ctx: ServiceContext, config: RadarConfig, frames, paced: bool
             delay = due - time.monotonic()
             if delay > 0 and ctx.stop.wait(delay):
                 return
-        pub.frames.put(frame.model_copy(update={"radar_id": ctx.detail.get("radar_id", frame.radar_id)}))
+        pub.frames.put(frame)
         ctx.count("frames")
         if frame.flags:
             ctx.count("flagged_frames")
+        for name, value in (counters or {}).items():
+            ctx.counters[f"driver_{name}"] = value
 
 
 def _run_dca1000(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
     from activevital.common.errors import ConfigError
     from activevital.services.radar_ingest.drivers.dca1000 import Dca1000Receiver
-    from activevital.services.radar_ingest.drivers.ti_cfg import parse_ti_cfg, radar_config_from_cfg
+    from activevital.services.radar_ingest.drivers.ti_cfg import read_ti_cfg
 
     if settings.cfg is None:
-        raise ConfigError("radar-ingest --driver dca1000 needs --cfg FILE (the TI mmWave .cfg the radar runs)")
-    cfg = parse_ti_cfg(settings.cfg.read_text(), source=str(settings.cfg))
-    config = radar_config_from_cfg(cfg, settings.device).model_copy(update={"radar_id": settings.radar_id})
-    with Dca1000Receiver(cfg, settings.device, host=settings.host, data_port=settings.data_port, config_port=settings.config_port) as receiver:
-        ctx.detail["radar_id"] = settings.radar_id
-        _stream_frames(ctx, config, receiver.frames(stop=ctx.stop), paced=False)
-        for name, value in receiver.counters.items():
-            ctx.counters[f"dca1000_{name}"] = value
+        raise ConfigError(
+            "radar-ingest --driver dca1000 needs --cfg FILE (the TI mmWave .cfg the radar runs)"
+        )
+    cfg = read_ti_cfg(settings.cfg)
+    with Dca1000Receiver(
+        cfg,
+        settings.device,
+        host=settings.host,
+        data_port=settings.data_port,
+        config_port=settings.config_port,
+        radar_id=settings.radar_id,
+    ) as receiver:
+        _stream_frames(
+            ctx, receiver.config, receiver.frames(stop=ctx.stop), paced=False, counters=receiver.counters
+        )
 
 
 def _run_infineon(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
     from activevital.services.radar_ingest.drivers.infineon import InfineonLive
 
-    with InfineonLive() as radar:
-        ctx.detail["radar_id"] = settings.radar_id
-        config = radar.config.model_copy(update={"radar_id": settings.radar_id})
-        _stream_frames(ctx, config, radar.frames(stop=ctx.stop), paced=False)
+    with InfineonLive(radar_id=settings.radar_id) as radar:
+        _stream_frames(ctx, radar.config, radar.frames(stop=ctx.stop), paced=False)
 
 
 def _run_file(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
@@ -219,7 +240,8 @@ def _run_file(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
     if settings.path is None:
         raise ConfigError("radar-ingest --driver file needs --path (a DCA1000 .bin or an Infineon folder)")
     kind = "dca1000" if settings.path.suffix == ".bin" else "infineon"
-    config, frames = import_source(kind, settings.path, cfg_path=settings.cfg, device=settings.device)
-    ctx.detail["radar_id"] = settings.radar_id
-    _stream_frames(ctx, config.model_copy(update={"radar_id": settings.radar_id}), frames, paced=True)
+    config, frames = import_source(
+        kind, settings.path, cfg_path=settings.cfg, device=settings.device, radar_id=settings.radar_id
+    )
+    _stream_frames(ctx, config, frames, paced=True)
     ctx.stop.wait()

@@ -29,7 +29,9 @@ class RecorderSettings(BaseModel):
 
     bus: BusSettings = Field(default_factory=BusSettings)
     output: Path = Field(description="[-] MCAP file to write")
-    keys: str | None = Field(default=None, description="[-] key expression to record (default: the robot's prefix)")
+    keys: str | None = Field(
+        default=None, description="[-] key expression to record (default: the robot's prefix)"
+    )
     chunk_bytes: int = Field(default=DEFAULT_CHUNK_BYTES, ge=4096, description="[B] MCAP chunk size")
     flush_interval_s: float = Field(default=1.0, gt=0, description="[s] wall time between flushes to disk")
     duration_s: float | None = Field(default=None, gt=0, description="[s] stop after this much wall time")
@@ -40,7 +42,10 @@ def main(settings: RecorderSettings) -> int:
 
     def body(ctx: ServiceContext) -> None:
         expression = settings.keys or robot_prefix(settings.bus.robot_id)
-        own = {status_key(settings.bus.robot_id, "recorder"), liveliness_key(settings.bus.robot_id, "recorder")}
+        own = {
+            status_key(settings.bus.robot_id, "recorder"),
+            liveliness_key(settings.bus.robot_id, "recorder"),
+        }
         inbox: deque[tuple[str, bytes, int]] = deque()
 
         def on_sample(sample) -> None:

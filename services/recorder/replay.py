@@ -30,7 +30,9 @@ class ReplaySettings(BaseModel):
     keys: str | None = Field(default=None, description="[-] key expression of the keys to replay")
     start_s: float = Field(default=0.0, ge=0, description="[s] offset into the recording to start at")
     end_s: float | None = Field(default=None, gt=0, description="[s] offset into the recording to stop at")
-    remap_robot_id: bool = Field(default=True, description="[-] publish under bus.robot_id instead of the recorded robot")
+    remap_robot_id: bool = Field(
+        default=True, description="[-] publish under bus.robot_id instead of the recorded robot"
+    )
 
 
 def main(settings: ReplaySettings) -> int:
@@ -55,7 +57,9 @@ def main(settings: ReplaySettings) -> int:
                 delay = due - time.monotonic()
                 if delay > 0 and ctx.stop.wait(delay):
                     return
-                out_key = _remap(recorded.key, settings.bus.robot_id) if settings.remap_robot_id else recorded.key
+                out_key = (
+                    _remap(recorded.key, settings.bus.robot_id) if settings.remap_robot_id else recorded.key
+                )
                 pub = publishers.get(out_key)
                 if pub is None:
                     pub = ctx.session.declare_publisher(out_key)

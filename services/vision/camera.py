@@ -10,7 +10,6 @@ Drivers: ``sim`` (rendered from the simulated world at the arm's pose), ``realse
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -21,6 +20,7 @@ from activevital.common.bus import BusSettings
 from activevital.common.keys import Stream
 from activevital.common.messages import ArmState, CameraInfo, Header, Image
 from activevital.common.service import ServiceContext, run_service
+from activevital.services.vision.imaging import CameraCapture as Capture
 from activevital.services.vision.imaging import DropOldestQueue, encode_color, encode_depth
 
 
@@ -30,26 +30,25 @@ class CameraSettings(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     bus: BusSettings = Field(default_factory=BusSettings)
-    driver: Literal["sim", "realsense", "opencv", "replay"] = Field(default="sim", description="[enum] camera source")
+    driver: Literal["sim", "realsense", "opencv", "replay"] = Field(
+        default="sim", description="[enum] camera source"
+    )
     fps: float = Field(default=15.0, gt=0, le=120, description="[Hz] frame rate (sensor time for sim)")
     width: int = Field(default=640, gt=0, description="[px] requested width (realsense, opencv)")
     height: int = Field(default=480, gt=0, description="[px] requested height (realsense, opencv)")
     jpeg_quality: int = Field(default=85, ge=1, le=100, description="[-] JPEG quality of camera/color")
     depth_codec: Literal["png", "zstd16"] = Field(default="png", description="[enum] lossless depth codec")
-    device: str = Field(default="0", description="[-] opencv: V4L2 index or video file; realsense: serial ('' = first)")
-    depth_dir: Path | None = Field(default=None, description="[-] opencv: folder of 16-bit PNG or .npy depth frames")
+    device: str = Field(
+        default="0", description="[-] opencv: V4L2 index or video file; realsense: serial ('' = first)"
+    )
+    depth_dir: Path | None = Field(
+        default=None, description="[-] opencv: folder of 16-bit PNG or .npy depth frames"
+    )
     intrinsics: Path | None = Field(default=None, description="[-] opencv: CameraInfo JSON file")
     recording: Path | None = Field(default=None, description="[-] replay: MCAP recording")
-    queue_frames: int = Field(default=2, ge=1, le=64, description="[-] frames buffered between capture and publish")
-
-
-@dataclass
-class Capture:
-    """One captured RGB-D frame."""
-
-    stamp_ns: int
-    color_bgr: np.ndarray
-    depth: np.ndarray | None
+    queue_frames: int = Field(
+        default=2, ge=1, le=64, description="[-] frames buffered between capture and publish"
+    )
 
 
 def main(settings: CameraSettings) -> int:
@@ -73,14 +72,18 @@ def main(settings: CameraSettings) -> int:
                 continue
             info = info_box[-1]
             if published_info is None or info != published_info:
-                info_pub.put(info.model_copy(update={"header": Header(stamp_ns=item.stamp_ns, frame_id="camera_optical")}))
+                info_pub.put(
+                    info.model_copy(
+                        update={"header": Header(stamp_ns=item.stamp_ns, frame_id="camera_optical")}
+                    )
+                )
                 published_info = info
             header = Header(stamp_ns=item.stamp_ns, frame_id="camera_optical", seq=seq)
             encoding, data = encode_color(item.color_bgr, settings.jpeg_quality)
             h, w = item.color_bgr.shape[:2]
             color_pub.put(Image(header=header, encoding=encoding, width=w, height=h, data=data))
-            if item.depth is not None:
-                encoding, data = encode_depth(item.depth, settings.depth_codec)
+            if item.depth_u16 is not None:
+                encoding, data = encode_depth(item.depth_u16, settings.depth_codec)
                 depth_pub.put(Image(header=header, encoding=encoding, width=w, height=h, data=data))
             seq += 1
             ctx.count("published")
@@ -90,7 +93,9 @@ def main(settings: CameraSettings) -> int:
     return run_service("camera", settings.bus, body)
 
 
-def _capture_loop(ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list) -> None:
+def _capture_loop(
+    ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list
+) -> None:
     try:
         if settings.driver == "sim":
             _capture_sim(ctx, settings, frames, info_box)
@@ -102,7 +107,9 @@ def _capture_loop(ctx: ServiceContext, settings: CameraSettings, frames: DropOld
         ctx.stop.set()
 
 
-def _capture_sim(ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list) -> None:
+def _capture_sim(
+    ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list
+) -> None:
     from activevital.common.simclock import sensor_time_s, wait_for_clock, wall_time_ns
     from activevital.sim.camera import CameraSimulator
     from activevital.sim.geometry import Pose
@@ -143,15 +150,26 @@ def _capture_sim(ctx: ServiceContext, settings: CameraSettings, frames: DropOlde
         k += 1
 
 
-def _capture_device(ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list) -> None:
+def _capture_device(
+    ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list
+) -> None:
     if settings.driver == "realsense":
         from activevital.services.vision.cameras.realsense import RealSenseCamera
 
-        device = RealSenseCamera(width=settings.width, height=settings.height, fps=settings.fps, serial=settings.device or None)
+        device = RealSenseCamera(
+            width=settings.width, height=settings.height, fps=settings.fps, serial=settings.device or None
+        )
     elif settings.driver == "opencv":
         from activevital.services.vision.cameras.opencv import OpenCvCamera
 
-        device = OpenCvCamera(settings.device, depth_dir=settings.depth_dir, intrinsics=settings.intrinsics, width=settings.width, height=settings.height, fps=settings.fps)
+        device = OpenCvCamera(
+            settings.device,
+            depth_dir=settings.depth_dir,
+            intrinsics=settings.intrinsics,
+            width=settings.width,
+            height=settings.height,
+            fps=settings.fps,
+        )
     else:
         _capture_replay(ctx, settings, frames, info_box)
         return
@@ -161,10 +179,12 @@ def _capture_device(ctx: ServiceContext, settings: CameraSettings, frames: DropO
             captured = device.read()
             if captured is None:
                 break
-            frames.put(Capture(captured.stamp_ns, captured.color_bgr, captured.depth_u16))
+            frames.put(captured)
 
 
-def _capture_replay(ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list) -> None:
+def _capture_replay(
+    ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list
+) -> None:
     import time
 
     from activevital.common.errors import ConfigError
@@ -175,7 +195,9 @@ def _capture_replay(ctx: ServiceContext, settings: CameraSettings, frames: DropO
         raise ConfigError("camera --driver replay needs --recording FILE.mcap")
     pending: dict[int, np.ndarray] = {}
     wall0 = log0 = None
-    for recorded in read_recording(settings.recording, ["**/camera/info", "**/camera/color", "**/camera/depth"]):
+    for recorded in read_recording(
+        settings.recording, ["**/camera/info", "**/camera/color", "**/camera/depth"]
+    ):
         if ctx.stop.is_set():
             return
         if wall0 is None:

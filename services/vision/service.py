@@ -32,10 +32,16 @@ class VisionSettings(BaseModel):
     keypoints: Literal["sim", "vitpose"] = Field(default="sim", description="[enum] keypoint source")
     model: str | None = Field(default=None, description="[-] vitpose: local model directory or hub id")
     device: str = Field(default="cpu", description="[-] vitpose: torch device (cpu, cuda, cuda:1)")
-    person_box: Literal["full", "hog"] = Field(default="full", description="[enum] person box for top-down ViTPose")
+    person_box: Literal["full", "hog"] = Field(
+        default="full", description="[enum] person box for top-down ViTPose"
+    )
     alpha: float = Field(default=0.75, ge=0, le=1, description="[-] anchor weight of the shoulder centre [P]")
-    beta: float = Field(default=0.1, ge=-1, le=1, description="[-] anchor shift per shoulder width toward image-right [P]")
-    max_pending: int = Field(default=8, ge=1, description="[-] colour frames waiting for their depth before the oldest is dropped")
+    beta: float = Field(
+        default=0.1, ge=-1, le=1, description="[-] anchor shift per shoulder width toward image-right [P]"
+    )
+    max_pending: int = Field(
+        default=8, ge=1, description="[-] colour frames waiting for their depth before the oldest is dropped"
+    )
 
 
 def main(settings: VisionSettings) -> int:
@@ -64,18 +70,30 @@ def main(settings: VisionSettings) -> int:
                     continue
                 target = colors if tag == Stream.CAMERA_COLOR.value else depths
                 target[message.header.stamp_ns] = message  # type: ignore[assignment]
-            for stamp in sorted(set(colors) & set(depths)):
-                if info is None:
-                    break
+            complete = sorted(set(colors) & set(depths))
+            if complete and info is not None:
+                # Real time: only the newest complete pair is worth the work; older ones are stale.
+                stamp = complete[-1]
+                for older in complete[:-1]:
+                    colors.pop(older)
+                    depths.pop(older)
+                    ctx.count("stale_dropped")
                 color_msg, depth_msg = colors.pop(stamp), depths.pop(stamp)
+                for older in [s for s in colors if s < stamp]:
+                    colors.pop(older)
+                for older in [s for s in depths if s < stamp]:
+                    depths.pop(older)
                 try:
                     color = decode_image(color_msg)
                     depth = decode_image(depth_msg)
-                except ActiveVitalError as exc:
+                    header = Header(stamp_ns=stamp, frame_id="camera_optical", seq=seq)
+                    points, scores, box = source.keypoints(stamp, color)
+                    anchor = chest_anchor(
+                        points, scores, depth, info, header, alpha=settings.alpha, beta=settings.beta
+                    )
+                except (ActiveVitalError, ValueError) as exc:
                     ctx.rejects.reject(ctx.bus.key(Stream.CAMERA_COLOR), exc)
                     continue
-                header = Header(stamp_ns=stamp, frame_id="camera_optical", seq=seq)
-                points, scores, box = source.keypoints(stamp, color)
                 keypoints_pub.put(
                     Keypoints2D(
                         header=header,
@@ -87,12 +105,13 @@ def main(settings: VisionSettings) -> int:
                         source=settings.keypoints,
                     )
                 )
-                anchor = chest_anchor(points, scores, depth, info, header, alpha=settings.alpha, beta=settings.beta)
                 chest_pub.put(anchor)
                 seq += 1
                 ctx.count("anchors")
                 if not anchor.valid:
                     ctx.count("invalid_anchors")
+                if "back_view" in anchor.flags:
+                    ctx.count("back_view")
             for pending in (colors, depths):
                 while len(pending) > settings.max_pending:
                     pending.pop(min(pending))
@@ -107,7 +126,9 @@ class _VitPoseSource:
         from activevital.services.vision.pose.vitpose import VitPoseEstimator
 
         if not settings.model:
-            raise ConfigError("vision --keypoints vitpose needs --model PATH (a local ViTPose directory or hub id)")
+            raise ConfigError(
+                "vision --keypoints vitpose needs --model PATH (a local ViTPose directory or hub id)"
+            )
         self.estimator = VitPoseEstimator(settings.model, device=settings.device)
         self.box_method = settings.person_box
 
@@ -141,7 +162,12 @@ class _SimSource:
         self._pose_cls = Pose
 
     def on_arm_state(self, state: ArmState) -> None:
-        self.poses.append((state.header.stamp_ns, self._pose_cls(tuple(state.position_m), yaw_rad=state.yaw_rad, pitch_rad=state.pitch_rad)))
+        self.poses.append(
+            (
+                state.header.stamp_ns,
+                self._pose_cls(tuple(state.position_m), yaw_rad=state.yaw_rad, pitch_rad=state.pitch_rad),
+            )
+        )
         del self.poses[:-200]
 
     def keypoints(self, stamp_ns: int, color: np.ndarray):

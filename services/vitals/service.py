@@ -36,8 +36,13 @@ class VitalsServiceSettings(BaseModel):
 
     bus: BusSettings = Field(default_factory=BusSettings)
     pipeline: VitalsSettings = Field(default_factory=VitalsSettings)
-    history_s: float = Field(default=3600.0, gt=0, description="[s] sensor time of estimates kept for vitals/history")
-    radar_key: str | None = Field(default=None, description="[-] key expression of the radar frames (default: this robot's radar/frames)")
+    history_s: float = Field(
+        default=3600.0, gt=0, description="[s] sensor time of estimates kept for vitals/history"
+    )
+    radar_key: str | None = Field(
+        default=None,
+        description="[-] key expression of the radar frames (default: this robot's radar/frames)",
+    )
 
 
 def parse_history_seconds(parameters: str) -> float | None:
@@ -102,7 +107,11 @@ def main(settings: VitalsServiceSettings) -> int:
                         latencies.append(time.perf_counter() - received)
                         history.append(estimate)
                         ctx.count("estimates")
-                    while history and history[-1].header.stamp_ns - history[0].header.stamp_ns > settings.history_s * 1e9:
+                    while (
+                        history
+                        and history[-1].header.stamp_ns - history[0].header.stamp_ns
+                        > settings.history_s * 1e9
+                    ):
                         history.popleft()
                 elif tag == Stream.RADAR_CONFIG.value:
                     pipeline.set_config(message)  # type: ignore[arg-type]

@@ -1,0 +1,250 @@
+"""Closed-loop alignment benchmark: simulator -> vision chest anchor -> controller -> simulated arm.
+
+``run_alignment`` runs the loop offline at the simulator's rates (camera and control 15 Hz, arm 50 Hz)
+from seeded random starts and measures, from the simulator's exact truth (``World.truth``):
+
+- the time from the first valid anchor to the first ``hold`` (p95, median, max; starts that never
+  reach hold are counted apart);
+- the final errors in hold: lateral and vertical offset of the chest point across the boresight,
+  depth error (range along the boresight minus D_ref), and the true incidence angle;
+- overshoots of the dead band per axis: times the true error jumps from beyond one edge of the dead
+  band to beyond the other (lateral, vertical, depth).
+
+Starts [A] (the issue's ranges): the arm at the scenario's default start (0, 0, 1.05) m looking along
++x; the chest at x = 1.0 +- 0.1 m, laterally up to +-0.3 m, vertically up to +-0.2 m; the subject
+turned up to +-40 degrees. The controller gets the simulated camera's calibration (its 6 cm offset)
+and the arm's limits from the scenario, so it plans the moves the arm can make. Each start runs until
+it has held for ``hold_s`` or ``max_s`` has passed.
+
+The loop per camera frame: render at the arm's pose, ViTPose-free keypoints from the simulator, the
+vision service's ``chest_anchor`` on keypoints + depth, one ``Controller.step`` at the frame's stamp,
+the command applied to ``ArmModel``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+
+from activevital.common.messages import ArmState, ControllerState, Header
+from activevital.services.controller import law
+from activevital.services.controller.core import Calibration, Controller, ControllerSettings
+from activevital.services.controller.safety import WorkspaceBox
+from activevital.services.vision.chest import chest_anchor
+from activevital.sim.arm import ArmModel
+from activevital.sim.camera import CameraSimulator
+from activevital.sim.scenario import Scenario
+from activevital.sim.world import World
+
+CAMERA_RATE_HZ = 15.0
+ARM_RATE_HZ = 50.0
+LATERAL_RANGE_M = 0.3
+VERTICAL_RANGE_M = 0.2
+DEPTH_RANGE_M = 0.1
+YAW_RANGE_DEG = 40.0
+TARGETS = {
+    "p95_time_to_hold_s": 3.0,
+    "lateral_m": 0.01,
+    "vertical_m": 0.01,
+    "depth_m": 0.02,
+    "incidence_deg": 5.0,
+    "overshoots_per_axis": 1,
+}
+
+
+def random_starts(n_starts: int, seed: int) -> list[Scenario]:
+    """``n_starts`` seeded scenarios with the subject offset and turned within the issue's ranges."""
+    if n_starts < 1:
+        raise ValueError(f"n_starts must be at least 1, got {n_starts}")
+    rng = np.random.default_rng([seed, 0xA11C])
+    scenarios = []
+    for index in range(n_starts):
+        chest = (
+            1.0 + float(rng.uniform(-DEPTH_RANGE_M, DEPTH_RANGE_M)),
+            float(rng.uniform(-LATERAL_RANGE_M, LATERAL_RANGE_M)),
+            1.05 + float(rng.uniform(-VERTICAL_RANGE_M, VERTICAL_RANGE_M)),
+        )
+        yaw = float(rng.uniform(-YAW_RANGE_DEG, YAW_RANGE_DEG))
+        scenarios.append(
+            Scenario.model_validate(
+                {
+                    "name": f"align-{seed}-{index}",
+                    "seed": int(rng.integers(0, 2**31)),
+                    "duration_s": 30.0,
+                    "subject": {"chest_position_m": chest, "yaw_deg": yaw},
+                }
+            )
+        )
+    return scenarios
+
+
+def controller_settings_for(scenario: Scenario, orientation: str, paradigm: str) -> ControllerSettings:
+    """Controller settings matched to the simulated camera and arm of ``scenario``."""
+    arm = scenario.arm
+    return ControllerSettings(
+        paradigm=paradigm,  # type: ignore[arg-type]
+        orientation=orientation,  # type: ignore[arg-type]
+        calibration=Calibration(camera_offset_m=scenario.camera.offset_m),
+        workspace=WorkspaceBox(min_m=arm.workspace_min_m, max_m=arm.workspace_max_m),
+        max_speed_m_s=arm.max_speed_m_s,
+        max_accel_m_s2=arm.max_accel_m_s2,
+        max_yaw_rate_rad_s=math.radians(arm.max_angular_speed_deg_s),
+        max_pitch_rate_rad_s=math.radians(arm.max_angular_speed_deg_s),
+        control_period_s=1.0 / CAMERA_RATE_HZ,
+    )
+
+
+def _overshoots(errors: list[float], bands: list[float]) -> int:
+    count, side = 0, 0
+    for error, band in zip(errors, bands, strict=True):
+        now = 1 if error > band else -1 if error < -band else 0
+        if now and side and now != side:
+            count += 1
+        if now:
+            side = now
+    return count
+
+
+def run_start(
+    scenario: Scenario, orientation: str, paradigm: str = "active", hold_s: float = 1.0, max_s: float = 8.0
+) -> dict:
+    """One closed-loop run; returns its time to hold, final truth errors and overshoots."""
+    world = World(scenario)
+    camera = CameraSimulator(scenario, world)
+    info = camera.camera_info()
+    arm = ArmModel(scenario)
+    settings = controller_settings_for(scenario, orientation, paradigm)
+    controller = Controller(settings, info)
+    d_ref = settings.proximity_distance_m if paradigm == "proximity" else settings.d_ref_m
+    arm_dt = 1.0 / ARM_RATE_HZ
+    camera_period_ns = round(1e9 / CAMERA_RATE_HZ)
+    next_frame_ns = 0
+    hold_ns: int | None = None
+    errors: dict[str, list[float]] = {"lateral": [], "vertical": [], "depth": []}
+    bands: dict[str, list[float]] = {"lateral": [], "vertical": [], "depth": []}
+    final: dict[str, float] = {}
+    states: list[str] = []
+    for k in range(round(max_s * ARM_RATE_HZ) + 1):
+        now_ns = round(k * 1e9 * arm_dt)
+        pose = arm.pose
+        controller.on_arm_state(
+            ArmState(
+                header=Header(stamp_ns=now_ns, frame_id="base", seq=k),
+                position_m=pose.position_m,
+                yaw_rad=pose.yaw_rad,
+                pitch_rad=pose.pitch_rad,
+                speed_m_s=arm.speed_m_s,
+                moving=arm.moving,
+            )
+        )
+        if now_ns >= next_frame_ns:
+            next_frame_ns += camera_period_ns
+            t_s = now_ns / 1e9
+            frame = camera.render(t_s, pose)
+            anchor = chest_anchor(
+                frame.keypoints_px, frame.keypoint_scores, frame.depth, info, Header(stamp_ns=now_ns, seq=k)
+            )
+            controller.on_anchor(anchor)
+            command, status = controller.step(now_ns)
+            if command is not None:
+                if command.stop:
+                    arm.hold()
+                else:
+                    arm.set_target(command.position_m, command.yaw_rad, command.pitch_rad, command.max_speed_m_s)
+            if not states or states[-1] != status.state.value:
+                states.append(status.state.value)
+            truth = world.truth(t_s, pose)
+            chest = pose.rotation().T @ (np.asarray(truth.chest_point_m) - pose.position())
+            band = max(law.MIN_DEAD_BAND_PX * chest[0] / info.fx, law.DEAD_BAND_METRIC_M)
+            for name, value, width in (
+                ("lateral", chest[1], band),
+                ("vertical", chest[2], band),
+                ("depth", chest[0] - d_ref, settings.depth_deadband_m),
+            ):
+                errors[name].append(float(value))
+                bands[name].append(width)
+            final = {
+                "lateral_m": float(chest[1]),
+                "vertical_m": float(chest[2]),
+                "depth_m": float(chest[0] - d_ref),
+                "incidence_deg": float(truth.incidence_deg),
+            }
+            if status.state is ControllerState.HOLD and hold_ns is None:
+                hold_ns = now_ns
+            if hold_ns is not None and now_ns - hold_ns >= hold_s * 1e9:
+                break
+        arm.step(arm_dt)
+    first = controller.first_valid_anchor_ns
+    time_to_hold = None if hold_ns is None or first is None else (hold_ns - first) / 1e9
+    return {
+        "scenario": scenario.name,
+        "subject_yaw_deg": scenario.subject.yaw_deg,
+        "time_to_hold_s": time_to_hold,
+        "final": final,
+        "held_at_end": controller.state is ControllerState.HOLD,
+        "overshoots": {name: _overshoots(errors[name], bands[name]) for name in errors},
+        "states": states,
+    }
+
+
+def _percentile(values: list[float], q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
+
+
+def run_alignment(n_starts: int, seed: int, orientation: str, paradigm: str = "active") -> dict:
+    """The benchmark over ``n_starts`` seeded random starts for one orientation law and paradigm.
+
+    Returns
+    -------
+    dict
+        ``time_to_hold_s`` (p95, median, max over starts that held), ``never_held``, ``final_abs``
+        (p95 and max of |lateral|, |vertical|, |depth| [m] and incidence [deg] in hold),
+        ``overshoots_max`` per axis, and ``runs`` (each start's figures).
+    """
+    if orientation not in ("normal", "translation"):
+        raise ValueError(f"orientation must be 'normal' or 'translation', got {orientation!r}")
+    if paradigm not in ("static", "proximity", "active"):
+        raise ValueError(f"paradigm must be static, proximity or active, got {paradigm!r}")
+    runs = [run_start(scenario, orientation, paradigm) for scenario in random_starts(n_starts, seed)]
+    held = [r for r in runs if r["time_to_hold_s"] is not None]
+    times = [r["time_to_hold_s"] for r in held]
+    final_abs = {}
+    for name in ("lateral_m", "vertical_m", "depth_m", "incidence_deg"):
+        values = [abs(r["final"][name]) for r in held]
+        final_abs[name] = {"p95": _percentile(values, 95), "max": max(values) if values else None}
+    return {
+        "orientation": orientation,
+        "paradigm": paradigm,
+        "n_starts": n_starts,
+        "seed": seed,
+        "time_to_hold_s": {"p95": _percentile(times, 95), "median": _percentile(times, 50), "max": max(times, default=None)},
+        "never_held": len(runs) - len(held),
+        "final_abs": final_abs,
+        "overshoots_max": {axis: max(r["overshoots"][axis] for r in runs) for axis in ("lateral", "vertical", "depth")},
+        "runs": runs,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print one JSON object: the benchmark for the normal and the translation-only law side by side.
+
+    Arguments: ``[n_starts [seed [paradigm]]]`` (defaults 20, 0, active).
+    """
+    args = sys.argv[1:] if argv is None else argv
+    n_starts = int(args[0]) if len(args) > 0 else 20
+    seed = int(args[1]) if len(args) > 1 else 0
+    paradigm = args[2] if len(args) > 2 else "active"
+    result = {
+        "targets": TARGETS,
+        "normal": run_alignment(n_starts, seed, "normal", paradigm),
+        "translation": run_alignment(n_starts, seed, "translation", paradigm),
+    }
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,251 @@
+"""The paper's evaluation protocol: breath intervals and windowed heart rate against ground truth.
+
+Pure functions over messages: estimates from the vitals chain and ``SimTruth`` from the simulator (or a
+reference CSV). Every metric is a finite float or None when it has no data, never NaN.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+
+from activevital.common.messages import SimTruth, VitalsEstimate
+
+__all__ = [
+    "error_stats",
+    "estimates_only",
+    "evaluate",
+    "evaluate_against_reference",
+    "match_intervals",
+    "merge_peaks",
+    "reference_hr_bpm",
+]
+
+_NS = 1e9
+
+
+def error_stats(errors: Sequence[float] | np.ndarray, prefix: str, unit: str) -> dict[str, float | int | None]:
+    """MAE, RMSE, P95 of absolute error and bias of signed ``errors``; keys ``{prefix}_mae_{unit}`` etc."""
+    e = np.asarray(errors, dtype=np.float64)
+    if e.size == 0:
+        return {f"{prefix}_mae_{unit}": None, f"{prefix}_rmse_{unit}": None, f"{prefix}_p95_{unit}": None, f"{prefix}_bias_{unit}": None}
+    return {
+        f"{prefix}_mae_{unit}": float(np.mean(np.abs(e))),
+        f"{prefix}_rmse_{unit}": float(np.sqrt(np.mean(e * e))),
+        f"{prefix}_p95_{unit}": float(np.percentile(np.abs(e), 95)),
+        f"{prefix}_bias_{unit}": float(np.mean(e)),
+    }
+
+
+def merge_peaks(peak_times_s: np.ndarray, tolerance_s: float) -> np.ndarray:
+    """Merge peaks closer than ``tolerance_s`` into one, at the median of the group [A].
+
+    Overlapping windows report the same breath several times with slightly different times; after
+    sorting, a peak within ``tolerance_s`` of the previous one joins its group.
+    """
+    times = np.sort(np.asarray(peak_times_s, dtype=np.float64))
+    if times.size == 0:
+        return times
+    groups = np.split(times, np.flatnonzero(np.diff(times) > tolerance_s) + 1)
+    return np.array([float(np.median(g)) for g in groups])
+
+
+def match_intervals(
+    true_peaks_s: np.ndarray, estimated_peaks_s: np.ndarray, *, match_fraction: float = 0.4
+) -> tuple[np.ndarray, np.ndarray]:
+    """Breath intervals of matched consecutive peaks: (true intervals, estimated intervals) [s] [A].
+
+    Each true peak is matched to the nearest estimated peak when it lies within
+    ``match_fraction * median(true BI)``; an estimated peak serves one true peak at most (the nearer).
+    For consecutive true peaks k, k+1 that are both matched, the true interval ``t_{k+1} - t_k`` is
+    compared with the interval of their matches.
+    """
+    truth = np.sort(np.asarray(true_peaks_s, dtype=np.float64))
+    estimated = np.sort(np.asarray(estimated_peaks_s, dtype=np.float64))
+    if truth.size < 2 or estimated.size < 2:
+        return np.zeros(0), np.zeros(0)
+    tolerance = match_fraction * float(np.median(np.diff(truth)))
+    right = np.clip(np.searchsorted(estimated, truth), 1, estimated.size - 1)
+    left = right - 1
+    nearest = np.where(np.abs(estimated[left] - truth) <= np.abs(estimated[right] - truth), left, right)
+    distance = np.abs(estimated[nearest] - truth)
+    matched = distance <= tolerance
+    # one estimated peak may not serve two true peaks: keep the nearer
+    for k in range(1, truth.size):
+        if matched[k] and matched[k - 1] and nearest[k] == nearest[k - 1]:
+            if distance[k] < distance[k - 1]:
+                matched[k - 1] = False
+            else:
+                matched[k] = False
+    both = matched[:-1] & matched[1:]
+    true_bi = np.diff(truth)[both]
+    estimated_bi = (estimated[nearest[1:]] - estimated[nearest[:-1]])[both]
+    return true_bi, estimated_bi
+
+
+def reference_hr_bpm(beat_times_s: np.ndarray, start_s: float, end_s: float) -> float | None:
+    """Mean instantaneous HR ``mean(60 / IBI)`` of the beats inside ``[start_s, end_s]`` [bpm] [A]."""
+    beats = np.asarray(beat_times_s, dtype=np.float64)
+    inside = beats[(beats >= start_s) & (beats <= end_s)]
+    if inside.size < 2:
+        return None
+    ibi = np.diff(inside)
+    ibi = ibi[ibi > 0]
+    return float(np.mean(60.0 / ibi)) if ibi.size else None
+
+
+def _truth_series(truths: Sequence[SimTruth]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    ordered = sorted(truths, key=lambda m: m.header.stamp_ns)
+    stamps = np.array([m.header.stamp_ns / _NS for m in ordered])
+    hr = np.array([m.hr_bpm for m in ordered])
+    br = np.array([m.br_bpm for m in ordered])
+    beats = np.unique(np.array([b for m in ordered for b in m.beat_times_ns], dtype=np.int64)) / _NS
+    breaths = np.unique(np.array([b for m in ordered for b in m.breath_peak_times_ns], dtype=np.int64)) / _NS
+    return stamps, hr, br, beats, breaths
+
+
+def _mean_in(stamps: np.ndarray, values: np.ndarray, start: float, end: float) -> float | None:
+    inside = (stamps >= start) & (stamps <= end)
+    return float(np.mean(values[inside])) if inside.any() else None
+
+
+def evaluate(
+    estimates: Sequence[VitalsEstimate],
+    truths: Sequence[SimTruth],
+    *,
+    merge_tolerance_s: float = 1.0,
+    match_fraction: float = 0.4,
+    bi_max_intervals: int | None = None,
+) -> dict[str, float | int | None]:
+    """Score estimates against simulator truth with the paper's protocol [P] and our details [A].
+
+    - **BI**: estimated breath peaks are the union of ``breath_peak_times_ns`` over the BR-valid
+      windows, merged within ``merge_tolerance_s``; true peaks are those of the truth stream inside the
+      span the valid windows cover. Intervals are compared by :func:`match_intervals` (±0.4 median BI).
+      ``bi_max_intervals=12`` reproduces the paper's "first 12 intervals"; the default scores all.
+    - **HR**: each HR-valid window against the mean instantaneous HR (60 / IBI) of the true beats
+      inside it; when the truth carries fewer than 2 beats there, the mean of ``SimTruth.hr_bpm``.
+    - **BR**: each BR-valid window against ``60 (K-1) / (t_K - t_1)`` of the true breath peaks inside
+      it (the estimator's own formula); fewer than 2 peaks there: the mean of ``SimTruth.br_bpm``.
+    - Invalid windows are counted (``hr_invalid``, ``br_invalid``), never scored.
+
+    Returns
+    -------
+    dict
+        bi_mae_s, bi_rmse_s, bi_p95_s, bi_bias_s, bi_intervals, hr_mae_bpm, hr_rmse_bpm, hr_p95_bpm,
+        hr_bias_bpm, hr_windows, hr_invalid, br_mae_bpm, br_rmse_bpm, br_p95_bpm, br_bias_bpm,
+        br_windows, br_invalid, windows, true_peaks, estimated_peaks.
+    """
+    stamps, hr_truth, br_truth, beats, breaths = _truth_series(truths)
+    hr_errors: list[float] = []
+    br_errors: list[float] = []
+    peaks: list[float] = []
+    covered: list[tuple[float, float]] = []
+    for e in estimates:
+        start, end = e.window_start_ns / _NS, e.window_end_ns / _NS
+        if e.hr_valid and e.hr_bpm is not None:
+            ref = reference_hr_bpm(beats, start, end)
+            if ref is None:
+                ref = _mean_in(stamps, hr_truth, start, end)
+            if ref is not None:
+                hr_errors.append(e.hr_bpm - ref)
+        if e.br_valid and e.br_bpm is not None:
+            inside = breaths[(breaths >= start) & (breaths <= end)]
+            ref = 60.0 * (inside.size - 1) / (inside[-1] - inside[0]) if inside.size >= 2 else None
+            if ref is None:
+                ref = _mean_in(stamps, br_truth, start, end)
+            if ref is not None:
+                br_errors.append(e.br_bpm - ref)
+            peaks += [t / _NS for t in e.breath_peak_times_ns]
+            covered.append((start, end))
+    estimated = merge_peaks(np.array(peaks), merge_tolerance_s)
+    if covered:
+        lo, hi = min(c[0] for c in covered), max(c[1] for c in covered)
+        true_peaks = breaths[(breaths >= lo) & (breaths <= hi)]
+    else:
+        true_peaks = np.zeros(0)
+    true_bi, est_bi = match_intervals(true_peaks, estimated, match_fraction=match_fraction)
+    if bi_max_intervals is not None:
+        true_bi, est_bi = true_bi[:bi_max_intervals], est_bi[:bi_max_intervals]
+    result: dict[str, float | int | None] = {}
+    result.update(error_stats(est_bi - true_bi, "bi", "s"))
+    result["bi_intervals"] = int(true_bi.size)
+    result.update(error_stats(hr_errors, "hr", "bpm"))
+    result["hr_windows"] = len(hr_errors)
+    result["hr_invalid"] = sum(1 for e in estimates if not e.hr_valid)
+    result.update(error_stats(br_errors, "br", "bpm"))
+    result["br_windows"] = len(br_errors)
+    result["br_invalid"] = sum(1 for e in estimates if not e.br_valid)
+    result["windows"] = len(estimates)
+    result["true_peaks"] = int(true_peaks.size)
+    result["estimated_peaks"] = int(estimated.size)
+    return result
+
+
+def estimates_only(estimates: Sequence[VitalsEstimate]) -> dict[str, float | int | None]:
+    """Summary of estimates without truth: median and mean of the valid BR and HR, counts, range."""
+    hr = np.array([e.hr_bpm for e in estimates if e.hr_valid and e.hr_bpm is not None], dtype=np.float64)
+    br = np.array([e.br_bpm for e in estimates if e.br_valid and e.br_bpm is not None], dtype=np.float64)
+    ranges = np.array([e.range_m for e in estimates], dtype=np.float64)
+    intervals = np.array([bi for e in estimates if e.br_valid for bi in e.breath_intervals_s], dtype=np.float64)
+
+    def stat(values: np.ndarray, fn) -> float | None:
+        return float(fn(values)) if values.size else None
+
+    return {
+        "windows": len(estimates),
+        "hr_windows": int(hr.size),
+        "br_windows": int(br.size),
+        "hr_median_bpm": stat(hr, np.median),
+        "hr_mean_bpm": stat(hr, np.mean),
+        "br_median_bpm": stat(br, np.median),
+        "br_mean_bpm": stat(br, np.mean),
+        "bi_median_s": stat(intervals, np.median),
+        "range_m": stat(ranges, np.median),
+        "motion_windows": sum(1 for e in estimates if e.motion),
+    }
+
+
+def evaluate_against_reference(
+    estimates: Sequence[VitalsEstimate],
+    reference_times_s: Sequence[float] | np.ndarray,
+    reference_values: Sequence[float] | np.ndarray,
+    kind: Literal["hr", "br"],
+) -> dict[str, float | int | None]:
+    """Score the valid HR or BR of each window against a reference series (e.g. an oximeter CSV).
+
+    ``reference_times_s`` are on the stamps' clock [s] (``stamp_ns / 1e9``). A window's reference is
+    the mean of the reference samples inside ``[window_start, window_end]``, or the reference
+    interpolated at the window centre when none falls inside (windows outside the reference's span
+    are not scored).
+    """
+    if kind not in ("hr", "br"):
+        raise ValueError(f"kind must be 'hr' or 'br', got {kind!r}")
+    times = np.asarray(reference_times_s, dtype=np.float64)
+    values = np.asarray(reference_values, dtype=np.float64)
+    if times.shape != values.shape or times.ndim != 1:
+        raise ValueError("reference_times_s and reference_values must be 1-D of the same length")
+    keep = np.isfinite(times) & np.isfinite(values)
+    order = np.argsort(times[keep], kind="stable")
+    times, values = times[keep][order], values[keep][order]
+    errors: list[float] = []
+    invalid = 0
+    for e in estimates:
+        valid = e.hr_valid if kind == "hr" else e.br_valid
+        value = e.hr_bpm if kind == "hr" else e.br_bpm
+        if not valid or value is None:
+            invalid += 1
+            continue
+        start, end = e.window_start_ns / _NS, e.window_end_ns / _NS
+        ref = _mean_in(times, values, start, end)
+        if ref is None and times.size and times[0] <= 0.5 * (start + end) <= times[-1]:
+            ref = float(np.interp(0.5 * (start + end), times, values))
+        if ref is not None:
+            errors.append(value - ref)
+    unit = "bpm"
+    result = error_stats(errors, kind, unit)
+    result[f"{kind}_windows"] = len(errors)
+    result[f"{kind}_invalid"] = invalid
+    return result

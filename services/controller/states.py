@@ -1,0 +1,143 @@
+"""The alignment state machine: idle, acquire, approach, align, hold, realign, lost.
+
+- ``idle``: the controller cannot act yet (no camera intrinsics or no arm state).
+- ``acquire``: waiting for the first valid chest anchor.
+- ``approach``: far from the aligned pose (more than the approach band); moving.
+- ``align``: near the aligned pose; moving in steps until inside the dead band.
+- ``hold``: inside the dead band and the arm has settled: the measurement runs, nothing moves.
+- ``realign``: in hold, the anchor left the dead band for longer than ``realign_after_s``; moving.
+- ``lost``: a valid anchor was seen, but none within the anchor's maximum age; motion stopped.
+
+Oscillation is prevented by a settle hysteresis [A]: hold is entered only after ``settle_anchors``
+consecutive aligned anchors *and* an arm that reports no motion, and left only after the anchor has
+been outside the dead band continuously for ``realign_after_s``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+from activevital.common.messages import ControllerState
+
+MOVING_STATES = frozenset({ControllerState.APPROACH, ControllerState.ALIGN, ControllerState.REALIGN})
+
+
+class AlignmentStateMachine:
+    """Decides the controller state from what one control step knows.
+
+    Parameters
+    ----------
+    settle_anchors
+        [-] consecutive aligned anchors needed before hold.
+    realign_after_s
+        [s] how long the anchor must stay outside the dead band before hold gives way to realign.
+    """
+
+    def __init__(self, settle_anchors: int, realign_after_s: float) -> None:
+        if settle_anchors < 1:
+            raise ValueError(f"settle_anchors must be at least 1, got {settle_anchors}")
+        if realign_after_s < 0:
+            raise ValueError(f"realign_after_s must be non-negative, got {realign_after_s}")
+        self.settle_anchors = settle_anchors
+        self.realign_after_ns = round(realign_after_s * 1e9)
+        self.state = ControllerState.IDLE
+        self.transitions: deque[tuple[int, ControllerState, ControllerState]] = deque(maxlen=256)
+        self._aligned_count = 0
+        self._drift_since_ns: int | None = None
+
+    def update(
+        self,
+        now_ns: int,
+        *,
+        ready: bool,
+        anchor_fresh: bool,
+        anchor_ever_valid: bool,
+        new_anchor: bool,
+        aligned: bool,
+        far: bool,
+        arm_settled: bool,
+        moves: bool = True,
+    ) -> ControllerState:
+        """Advance one control step and return the new state.
+
+        Parameters
+        ----------
+        now_ns
+            [ns] sensor time of the step.
+        ready
+            [-] camera intrinsics and an arm state are known.
+        anchor_fresh
+            [-] a valid anchor is younger than the maximum age.
+        anchor_ever_valid
+            [-] a valid anchor has been seen since start.
+        new_anchor
+            [-] a valid anchor arrived since the previous step (``aligned`` and ``far`` describe it).
+        aligned
+            [-] the latest anchor is inside the dead band on every axis.
+        far
+            [-] the latest anchor asks for a move longer than the approach band.
+        arm_settled
+            [-] the arm reports no motion.
+        moves
+            [-] False for the static paradigm: a fresh anchor means hold, nothing else.
+        """
+        self._set(
+            now_ns,
+            self._next(
+                now_ns, ready, anchor_fresh, anchor_ever_valid, new_anchor, aligned, far, arm_settled, moves
+            ),
+        )
+        return self.state
+
+    def _next(
+        self,
+        now_ns: int,
+        ready: bool,
+        anchor_fresh: bool,
+        anchor_ever_valid: bool,
+        new_anchor: bool,
+        aligned: bool,
+        far: bool,
+        arm_settled: bool,
+        moves: bool,
+    ) -> ControllerState:
+        if not ready:
+            return ControllerState.IDLE
+        if not anchor_fresh:
+            return ControllerState.LOST if anchor_ever_valid else ControllerState.ACQUIRE
+        if not moves:
+            return ControllerState.HOLD
+        if self.state is ControllerState.HOLD:
+            if aligned:
+                self._drift_since_ns = None
+                return ControllerState.HOLD
+            if self._drift_since_ns is None:
+                self._drift_since_ns = now_ns
+            if now_ns - self._drift_since_ns >= self.realign_after_ns:
+                return ControllerState.APPROACH if far else ControllerState.REALIGN
+            return ControllerState.HOLD
+        if aligned:
+            if new_anchor:
+                self._aligned_count += 1
+            if self._aligned_count >= self.settle_anchors and arm_settled:
+                return ControllerState.HOLD
+            return self.state if self.state in MOVING_STATES else ControllerState.ALIGN
+        self._aligned_count = 0
+        if far:
+            return ControllerState.APPROACH
+        return ControllerState.REALIGN if self.state is ControllerState.REALIGN else ControllerState.ALIGN
+
+    def _set(self, now_ns: int, state: ControllerState) -> None:
+        if state is self.state:
+            return
+        self.transitions.append((now_ns, self.state, state))
+        if state is ControllerState.HOLD or self.state is ControllerState.HOLD:
+            self._drift_since_ns = None
+        if state not in MOVING_STATES:
+            self._aligned_count = 0
+        self.state = state
+
+    @property
+    def moving(self) -> bool:
+        """True in the states that command motion."""
+        return self.state in MOVING_STATES

@@ -1,0 +1,175 @@
+"""The one interface of the vitals algorithms, their shared parameters and result type."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from ..dsp.peaks import breath_intervals, breath_peak_times, rate_from_peaks
+from ..dsp.spectrum import (
+    CentroidMode,
+    band_limited_waveform,
+    magnitude_spectrum,
+    parabolic_peak,
+    spectral_peaks,
+)
+from ..quality import peak_to_floor_db
+
+__all__ = [
+    "Algorithm",
+    "AlgorithmResult",
+    "ChainParams",
+    "breath_branch",
+    "check_inputs",
+]
+
+
+@dataclass(frozen=True)
+class ChainParams:
+    """Parameters shared by the algorithms; defaults from dsp-and-sim.md section 1.4 [A unless noted]."""
+
+    resp_band_hz: tuple[float, float] = (0.1, 0.6)
+    heart_band_hz: tuple[float, float] = (0.8, 2.0)
+    resp_fir_taps: int = 401
+    heart_fir_taps: int = 161
+    hampel_half_window: int = 6
+    hampel_threshold: float = 3.0
+    hampel_kappa: float = 1.4826  # [P]
+    nfft: int = 4096
+    gaussian_sigma_hz: float = 0.02
+    centroid_mode: CentroidMode = "local"
+    local_half_width_hz: float = 0.1
+    circle_fit: bool = True
+    harmonic_aware: bool = True
+    harmonic_tolerance_hz: float = 0.03
+    harmonic_keep_ratio: float = 0.3
+    peak_distance_factor: float = 0.6
+    peak_prominence_iqr: float = 0.3
+    quality_exclude_hz: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("resp_band_hz", "heart_band_hz"):
+            low, high = getattr(self, name)
+            if not 0 <= low < high:
+                raise ValueError(f"{name} must satisfy 0 <= low < high, got {(low, high)}")
+        if self.hampel_half_window < 1 or self.hampel_threshold <= 0 or self.nfft < 16:
+            raise ValueError("need hampel_half_window >= 1, hampel_threshold > 0, nfft >= 16")
+
+
+@dataclass
+class AlgorithmResult:
+    """What an algorithm found in one window.
+
+    Attributes
+    ----------
+    hr_bpm, br_bpm : float or None
+        [bpm], [breaths/min]; None when the algorithm found nothing.
+    breath_peak_times_s : numpy.ndarray
+        [s from the first sample of the window] every breath peak (end of inhalation).
+    hr_quality_db, br_quality_db : float or None
+        [dB] spectral peak-to-floor ratio of the chosen heart / respiration line.
+    breath_mm, heart_mm : numpy.ndarray
+        [mm] band-passed chest displacement toward the radar, one sample per frame.
+    flags : list of str
+        Algorithm-specific observations (e.g. TI's motion gate).
+    """
+
+    hr_bpm: float | None
+    br_bpm: float | None
+    breath_peak_times_s: np.ndarray
+    hr_quality_db: float | None
+    br_quality_db: float | None
+    breath_mm: np.ndarray
+    heart_mm: np.ndarray
+    flags: list[str] = field(default_factory=list)
+
+    @property
+    def breath_intervals_s(self) -> np.ndarray:
+        """[s] intervals between consecutive breath peaks."""
+        return breath_intervals(self.breath_peak_times_s)
+
+
+@runtime_checkable
+class Algorithm(Protocol):
+    """One vitals algorithm: slow-time chest signal of one window in, rates and waveforms out.
+
+    Inputs of :meth:`estimate`:
+
+    - ``phase``: unwrapped phase of the chest bin ``unwrap(arg(x))`` [rad], shape (M,), one sample per
+      frame, positive = range grew;
+    - ``fs_hz``: frame rate [Hz]; ``wavelength_m``: carrier wavelength of the sampled sweep [m];
+    - ``bin_signal``: the complex chest-bin signal itself, shape (M,) (for in-bin DC removal);
+    - ``neighbour_signals``: complex, shape (2K+1, M), bins ``j* - K .. j* + K`` (row K is the chest
+      bin), for multi-bin methods.
+    """
+
+    name: str
+
+    def estimate(
+        self,
+        phase: np.ndarray,
+        fs_hz: float,
+        wavelength_m: float,
+        *,
+        bin_signal: np.ndarray | None = None,
+        neighbour_signals: np.ndarray | None = None,
+    ) -> AlgorithmResult: ...
+
+
+def check_inputs(phase: np.ndarray, fs_hz: float, wavelength_m: float, min_samples: int = 16) -> np.ndarray:
+    """Validate the common inputs; returns ``phase`` as float64."""
+    phase = np.asarray(phase, dtype=np.float64)
+    if phase.ndim != 1 or phase.size < min_samples:
+        raise ValueError(f"phase must be 1-D with at least {min_samples} samples, got shape {phase.shape}")
+    if not np.isfinite(phase).all():
+        raise ValueError("phase holds NaN or infinite values")
+    if not fs_hz > 0:
+        raise ValueError(f"fs_hz must be positive, got {fs_hz}")
+    if not wavelength_m > 0:
+        raise ValueError(f"wavelength_m must be positive, got {wavelength_m}")
+    return phase
+
+
+def band_within_nyquist(band: tuple[float, float], fs_hz: float) -> tuple[float, float]:
+    """Clip a band's upper edge below Nyquist (slow frame rates, e.g. 12.9 Hz, keep working) [A]."""
+    low, high = band
+    high = min(high, 0.49 * fs_hz)
+    if not low < high:
+        raise ValueError(f"band {band} Hz does not fit below the Nyquist frequency {fs_hz / 2} Hz")
+    return low, high
+
+
+def breath_branch(
+    toward_m: np.ndarray, fs_hz: float, params: ChainParams, *, count_peaks: bool = True
+) -> tuple[float | None, float | None, np.ndarray, np.ndarray, float | None]:
+    """Respiration from chest displacement toward the radar [A except the BR formula, P].
+
+    Band-pass the displacement to the respiration band, take the strongest spectral line (parabolic
+    refinement) as the breathing frequency, find the breath peaks with a distance set by it, and
+    compute BR from the peaks (``60 (K-1) / (t_K - t_1)``) when ``count_peaks``, else from the line.
+
+    Returns
+    -------
+    br_bpm, br_quality_db, breath_peak_times_s, breath_mm, breath_hz
+    """
+    low, high = band_within_nyquist(params.resp_band_hz, fs_hz)
+    breath = band_limited_waveform(toward_m, fs_hz, low, high)
+    freqs, spectrum = magnitude_spectrum(breath, fs_hz, params.nfft)
+    candidates = spectral_peaks(freqs, spectrum, low, high)
+    if candidates.size == 0:
+        return None, None, np.zeros(0), breath * 1e3, None
+    index, _ = parabolic_peak(spectrum, int(candidates[0]))
+    breath_hz = float(index * (freqs[1] - freqs[0]))
+    quality = peak_to_floor_db(freqs, spectrum, low, high, breath_hz, exclude_hz=params.quality_exclude_hz)
+    peaks = breath_peak_times(
+        breath,
+        fs_hz,
+        breath_hz,
+        distance_factor=params.peak_distance_factor,
+        prominence_iqr=params.peak_prominence_iqr,
+        max_breath_hz=high,
+    )
+    br = rate_from_peaks(peaks) if count_peaks else 60.0 * breath_hz
+    return br, quality, peaks, breath * 1e3, breath_hz

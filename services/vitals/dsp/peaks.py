@@ -1,0 +1,76 @@
+"""Breath peaks of a respiration waveform: peak times, breath intervals and the rate they imply."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import find_peaks
+
+from .spectrum import parabolic_peak
+
+__all__ = ["breath_intervals", "breath_peak_times", "rate_from_peaks"]
+
+
+def breath_peak_times(
+    waveform: np.ndarray,
+    fs: float,
+    breath_hz: float | None,
+    *,
+    distance_factor: float = 0.6,
+    prominence_iqr: float = 0.3,
+    max_breath_hz: float = 0.6,
+) -> np.ndarray:
+    """Times of the maxima of a respiration waveform [s from the first sample] [P, A].
+
+    ``scipy.signal.find_peaks`` with a minimum distance of ``distance_factor / breath_hz`` and a
+    minimum prominence of ``prominence_iqr`` times the waveform's inter-quartile range [A]; each peak is
+    refined by a parabola through its three samples [A].
+
+    Parameters
+    ----------
+    waveform : numpy.ndarray
+        Real, shape (M,): band-passed chest displacement toward the radar (maxima = end of inhalation).
+    fs : float
+        Sample rate [Hz].
+    breath_hz : float, optional
+        Breathing frequency estimate [Hz] that sets the minimum peak distance; None uses
+        ``max_breath_hz``.
+    distance_factor : float
+        Minimum peak distance as a fraction of the breath period [-].
+    prominence_iqr : float
+        Minimum prominence as a fraction of the inter-quartile range [-].
+    max_breath_hz : float
+        Highest breathing frequency considered [Hz] (the distance never falls below its period times
+        ``distance_factor``).
+
+    Returns
+    -------
+    numpy.ndarray
+        [s], float64, increasing.
+    """
+    if not fs > 0:
+        raise ValueError(f"fs must be positive, got {fs}")
+    waveform = np.asarray(waveform, dtype=np.float64)
+    if waveform.ndim != 1:
+        raise ValueError(f"waveform must be 1-D, got shape {waveform.shape}")
+    if waveform.size < 3:
+        return np.zeros(0)
+    rate = max_breath_hz if breath_hz is None or breath_hz <= 0 else min(breath_hz, max_breath_hz)
+    distance = max(1, int(distance_factor * fs / rate))
+    q75, q25 = np.percentile(waveform, [75.0, 25.0])
+    prominence = prominence_iqr * (q75 - q25)
+    indices, _ = find_peaks(waveform, distance=distance, prominence=prominence if prominence > 0 else None)
+    refined = [parabolic_peak(waveform, int(i))[0] for i in indices]
+    return np.asarray(refined, dtype=np.float64) / fs
+
+
+def breath_intervals(peak_times_s: np.ndarray) -> np.ndarray:
+    """Breath intervals ``BI_k = t_{k+1} - t_k`` [s] [P]."""
+    return np.diff(np.asarray(peak_times_s, dtype=np.float64))
+
+
+def rate_from_peaks(peak_times_s: np.ndarray) -> float | None:
+    """Rate from K peaks: ``60 (K - 1) / (t_K - t_1)`` [per minute] [P]; None for fewer than 2 peaks."""
+    times = np.asarray(peak_times_s, dtype=np.float64)
+    if times.size < 2 or not times[-1] > times[0]:
+        return None
+    return float(60.0 * (times.size - 1) / (times[-1] - times[0]))

@@ -1,0 +1,506 @@
+"""The vitals signal chain as one deterministic state machine: radar frames in, window estimates out.
+
+The output is a pure function of the messages' contents and stamps (``header.stamp_ns``). Context
+messages (chest anchors, controller status) are looked up by stamp, and a window ending at ``T`` uses
+only context stamped at or before ``T - context_guard_s``, so it does not matter whether an anchor
+arrives just before or just after the frames it belongs with (as long as it arrives within the guard).
+Window ends lie on a grid of ``hop_s`` in stamp time, so a live run and an offline replay of the same
+recording emit the same windows, bit for bit. This module imports no transport.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from activevital.common.messages import (
+    ChestAnchor,
+    ControllerStatus,
+    Header,
+    RadarConfig,
+    RadarFrame,
+    RadarFrameFlags,
+    VitalsEstimate,
+    VitalsWaveform,
+)
+
+from . import algorithms
+from .dsp.bins import ChestBinTracker, range_gate
+from .dsp.phase import mrc_weights
+from .dsp.range import range_profile
+from .dsp.spectrum import CentroidMode
+from .quality import FLAG_NAMES, FrameDefect, adc_rails, body_motion, frame_defects
+
+__all__ = ["VitalsPipeline", "VitalsSettings"]
+
+_NS = 1_000_000_000
+
+
+class VitalsSettings(BaseModel):
+    """Settings of the vitals chain; defaults from dsp-and-sim.md [A unless marked]."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    algorithm: str = Field(default="activevital", description="[enum] one of algorithms.names()")
+    window_s: float = Field(default=20.0, gt=0, description="[s] analysis window [P]")
+    hop_s: float = Field(default=2.0, gt=0, description="[s] window update interval; window ends lie on this grid [P]")
+    context_guard_s: float = Field(
+        default=0.5, ge=0, description="[s] context (anchors, status) counts for a window ending at T if stamped <= T - guard"
+    )
+    rx_combine: Literal["rx1", "mrc"] = Field(default="mrc", description="[enum] first receiver, or MRC of all")
+    chirps: Literal["mean", "first"] = Field(default="mean", description="[enum] average a frame's chirps or take the first")
+    centroid_mode: CentroidMode = Field(default="local", description="[enum] HR centroid mode (ours)")
+    circle_fit: bool = Field(default=True, description="[-] remove static in-bin clutter by a circle fit before arg (ours)")
+    harmonic_aware: bool = Field(default=True, description="[-] heart peak that is a respiration harmonic loses (ours)")
+    resp_band_hz: tuple[float, float] = Field(default=(0.1, 0.6), description="[Hz] respiration band")
+    heart_band_hz: tuple[float, float] = Field(default=(0.8, 2.0), description="[Hz] cardiac band")
+    hampel_half_window: int = Field(default=6, ge=1, description="[samples] Hampel r")
+    hampel_threshold: float = Field(default=3.0, gt=0, description="[-] Hampel tau")
+    nfft: int = Field(default=4096, ge=64, le=65536, description="[samples] slow-time FFT length")
+    gaussian_sigma_hz: float = Field(default=0.02, ge=0, description="[Hz] spectral Gaussian smoothing")
+    gate_near_m: float = Field(default=0.15, ge=0, description="[m] chest gate in front of the camera depth")
+    gate_far_m: float = Field(default=0.25, ge=0, description="[m] chest gate behind the camera depth")
+    min_range_m: float = Field(default=0.15, ge=0, description="[m] gate start without a camera depth (skips leakage)")
+    max_range_m: float | None = Field(default=None, gt=0, description="[m] gate end without a camera depth (None: last bin)")
+    anchor_max_age_s: float = Field(default=5.0, gt=0, description="[s] an anchor older than this is not used")
+    bin_check_s: float = Field(default=1.0, gt=0, description="[s] chest-bin re-scoring interval")
+    bin_score_s: float = Field(default=2.0, gt=0, description="[s] frames scored at each check")
+    bin_switch_ratio: float = Field(default=2.0, ge=1, description="[-] score ratio a far bin needs to take over")
+    bin_switch_checks: int = Field(default=3, ge=1, description="[-] consecutive checks a far bin needs to take over")
+    neighbour_bins: int = Field(default=2, ge=0, le=8, description="[bins] K of the j* +- K bins given to multi-bin methods")
+    hr_min_quality_db: float = Field(default=8.0, description="[dB] heart peak-to-floor needed for hr_valid")
+    br_min_quality_db: float = Field(default=6.0, description="[dB] respiration peak-to-floor needed for br_valid")
+    motion_burst_ratio: float = Field(default=4.0, gt=1, description="[-] block RMS of the phase derivative over its median that means body motion")
+    invalidate_on_motion: bool = Field(default=True, description="[-] body or arm motion makes the window invalid")
+    max_gap_periods: float = Field(default=3.0, ge=1.5, description="[frame periods] larger stamp gaps are time jumps")
+    min_flush_s: float = Field(default=10.0, gt=0, description="[s] frames flush() needs for a whole-record window")
+
+    @field_validator("algorithm")
+    @classmethod
+    def _known_algorithm(cls, value: str) -> str:
+        if value not in algorithms.names():
+            raise ValueError(f"unknown algorithm {value!r}; choose one of {', '.join(algorithms.names())}")
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self) -> VitalsSettings:
+        for name in ("resp_band_hz", "heart_band_hz"):
+            low, high = getattr(self, name)
+            if not 0 < low < high:
+                raise ValueError(f"{name} must satisfy 0 < low < high, got {(low, high)}")
+        if self.hop_s > self.window_s:
+            raise ValueError(f"hop_s ({self.hop_s}) must not exceed window_s ({self.window_s})")
+        return self
+
+    def chain_params(self) -> algorithms.ChainParams:
+        """The algorithm parameters these settings imply."""
+        return algorithms.ChainParams(
+            resp_band_hz=self.resp_band_hz,
+            heart_band_hz=self.heart_band_hz,
+            hampel_half_window=self.hampel_half_window,
+            hampel_threshold=self.hampel_threshold,
+            nfft=self.nfft,
+            gaussian_sigma_hz=self.gaussian_sigma_hz,
+            centroid_mode=self.centroid_mode,
+            circle_fit=self.circle_fit,
+            harmonic_aware=self.harmonic_aware,
+        )
+
+
+class _FrameRing:
+    """Contiguous buffer of the last frames' range profiles, stamps and defects (amortised O(1) append)."""
+
+    def __init__(self, capacity: int, num_rx: int, num_bins: int) -> None:
+        self.capacity = capacity
+        self.profiles = np.zeros((2 * capacity, num_rx, num_bins), dtype=np.complex128)
+        self.stamps = np.zeros(2 * capacity, dtype=np.int64)
+        self.defects = np.zeros(2 * capacity, dtype=np.int64)
+        self.filled = np.zeros(2 * capacity, dtype=bool)
+        self.start = 0
+        self.stop = 0
+
+    def __len__(self) -> int:
+        return self.stop - self.start
+
+    def clear(self) -> None:
+        self.start = self.stop = 0
+
+    def append(self, profile: np.ndarray, stamp_ns: int, defects: int, filled: bool) -> None:
+        if self.stop == self.profiles.shape[0]:
+            keep = min(len(self), self.capacity - 1)
+            lo = self.stop - keep
+            for array in (self.profiles, self.stamps, self.defects, self.filled):
+                array[:keep] = array[lo : self.stop]
+            self.start, self.stop = 0, keep
+        self.profiles[self.stop] = profile
+        self.stamps[self.stop] = stamp_ns
+        self.defects[self.stop] = defects
+        self.filled[self.stop] = filled
+        self.stop += 1
+        if len(self) > self.capacity:
+            self.start = self.stop - self.capacity
+
+    def span(self, begin_ns: int, end_ns: int) -> slice:
+        """Slice of the frames stamped in ``[begin_ns, end_ns)``."""
+        stamps = self.stamps[self.start : self.stop]
+        lo = int(np.searchsorted(stamps, begin_ns, side="left"))
+        hi = int(np.searchsorted(stamps, end_ns, side="left"))
+        return slice(self.start + lo, self.start + hi)
+
+    @property
+    def last_profile(self) -> np.ndarray:
+        return self.profiles[self.stop - 1]
+
+
+class VitalsPipeline:
+    """Radar frames in, one :class:`VitalsEstimate` and :class:`VitalsWaveform` per completed window out.
+
+    Windows hold the frames stamped in ``[T - window_s, T)`` for window ends ``T`` on the grid
+    ``k * hop_s``; the first is emitted once a full window has accumulated, then one every ``hop_s``.
+    A time jump (a stamp that goes backwards, repeats, or skips more than ``max_gap_periods`` frame
+    periods) resets the window and flags the next estimate ``time_jump``; a shorter gap is filled by
+    interpolating the complex range profiles and flags the window ``gap``.
+
+    Attributes
+    ----------
+    counters : dict of str to int
+        frames, windows, gaps (filled), gap_frames, time_jumps, config_mismatch, no_config, bad_shape,
+        defective_frames, anchors, statuses, late_context, bin_switches.
+    """
+
+    def __init__(self, settings: VitalsSettings | None = None) -> None:
+        self.settings = settings if settings is not None else VitalsSettings()
+        self.algorithm = algorithms.get(self.settings.algorithm, self.settings.chain_params())
+        self.counters: dict[str, int] = dict.fromkeys(
+            (
+                "frames",
+                "windows",
+                "gaps",
+                "gap_frames",
+                "time_jumps",
+                "config_mismatch",
+                "no_config",
+                "bad_shape",
+                "defective_frames",
+                "anchors",
+                "statuses",
+                "late_context",
+                "bin_switches",
+            ),
+            0,
+        )
+        self.config: RadarConfig | None = None
+        self._config_id: str | None = None
+        self._anchors: list[tuple[int, float]] = []
+        self._statuses: list[tuple[int, bool]] = []
+        self._tracker = ChestBinTracker(
+            switch_ratio=self.settings.bin_switch_ratio, switch_checks=self.settings.bin_switch_checks
+        )
+        self._ring: _FrameRing | None = None
+        self._seq = 0
+        self._reset_state(time_jump=False)
+
+    # ---------------------------------------------------------------------------------------- inputs
+
+    def set_config(self, config: RadarConfig) -> None:
+        """Use ``config`` for the frames that follow; a different ``config_id`` resets the window."""
+        config_id = config.config_id()
+        if config_id == self._config_id:
+            return
+        s = self.settings
+        self.config = config
+        self._config_id = config_id
+        self._period_ns = int(round(config.frame_period_s * _NS))
+        self._fs = config.frame_rate_hz
+        self._wavelength = config.wavelength_m
+        self._range_bin_m = config.range_bin_m
+        samples = config.samples_per_chirp
+        self._num_bins = samples if config.complex_iq else samples // 2 + 1
+        self._adc_shape = (config.num_rx * config.num_tx, config.chirps_per_frame, samples * (2 if config.complex_iq else 1))
+        self._rails = adc_rails(config.sample_dtype, config.adc_bits)
+        self._window_ns = int(round(s.window_s * _NS))
+        self._hop_ns = int(round(s.hop_s * _NS))
+        self._check_ns = int(round(s.bin_check_s * _NS))
+        self._score_ns = int(round(s.bin_score_s * _NS))
+        self._guard_ns = int(round(s.context_guard_s * _NS))
+        capacity = int(math.ceil(s.window_s / config.frame_period_s)) + 4
+        self._ring = _FrameRing(capacity, self._adc_shape[0], self._num_bins)
+        self._reset_state(time_jump=False)
+
+    def push_anchor(self, anchor: ChestAnchor) -> None:
+        """Record a chest anchor; its ``depth_m`` gates the chest bin of later windows."""
+        self.counters["anchors"] += 1
+        if not anchor.valid or anchor.depth_m is None:
+            return
+        stamp = anchor.header.stamp_ns
+        self._note_late(stamp)
+        bisect.insort(self._anchors, (stamp, float(anchor.depth_m)))
+        self._prune(self._anchors)
+
+    def push_controller_status(self, status: ControllerStatus) -> None:
+        """Record a controller status; ``arm_moving`` marks the windows it falls in (``arm_motion``)."""
+        self.counters["statuses"] += 1
+        stamp = status.header.stamp_ns
+        self._note_late(stamp)
+        bisect.insort(self._statuses, (stamp, bool(status.arm_moving)))
+        self._prune(self._statuses)
+
+    def push_frame(self, frame: RadarFrame) -> list[tuple[VitalsEstimate, VitalsWaveform]]:
+        """Add one frame; returns the windows it completes (normally 0 or 1).
+
+        A frame whose ``config_id`` is not the current configuration's, or whose shape does not match
+        it, is counted and ignored.
+        """
+        if self.config is None or self._ring is None:
+            self.counters["no_config"] += 1
+            return []
+        if frame.config_id != self._config_id:
+            self.counters["config_mismatch"] += 1
+            return []
+        adc = frame.adc
+        if adc.shape != self._adc_shape:
+            self.counters["bad_shape"] += 1
+            return []
+        self.counters["frames"] += 1
+        stamp = frame.header.stamp_ns
+        profile = range_profile(adc, complex_iq=self.config.complex_iq, chirps=self.settings.chirps)
+        defects = int(
+            frame_defects(
+                adc,
+                self._rails,
+                incomplete=bool(frame.flags & RadarFrameFlags.INCOMPLETE) or frame.missing_bytes > 0,
+                saturated=bool(frame.flags & RadarFrameFlags.SATURATED),
+            )
+        )
+        if defects:
+            self.counters["defective_frames"] += 1
+
+        results: list[tuple[VitalsEstimate, VitalsWaveform]] = []
+        ring = self._ring
+        if self._last_stamp is not None:
+            step = stamp - self._last_stamp
+            if step <= 0 or step > self.settings.max_gap_periods * self._period_ns:
+                self._reset_state(time_jump=True)
+                self.counters["time_jumps"] += 1
+            elif step > 1.5 * self._period_ns:
+                missing = int(round(step / self._period_ns)) - 1
+                self.counters["gaps"] += 1
+                self.counters["gap_frames"] += missing
+                previous = ring.last_profile.copy()
+                for k in range(1, missing + 1):
+                    fraction = k / (missing + 1)
+                    fill_stamp = self._last_stamp + int(round(fraction * step))
+                    results += self._advance(fill_stamp)
+                    ring.append(previous + fraction * (profile - previous), fill_stamp, 0, True)
+        if self._first_stamp is None:
+            self._first_stamp = stamp
+            self._next_check = _grid_at_or_after(stamp + 1, self._check_ns)
+            tolerance = self._period_ns // 2
+            self._next_end = _grid_at_or_after(stamp + self._window_ns - tolerance, self._hop_ns)
+        results += self._advance(stamp)
+        ring.append(profile, stamp, defects, False)
+        self._last_stamp = stamp
+        return results
+
+    def flush(self) -> list[tuple[VitalsEstimate, VitalsWaveform]]:
+        """One window over the buffered frames when the record was shorter than ``window_s``.
+
+        Returns it (ending one frame period after the last frame) only when no window has been emitted
+        since the last reset and at least ``min_flush_s`` of frames are buffered; otherwise nothing, so
+        a long recording gives exactly the grid windows whether or not ``flush`` is called.
+        """
+        ring = self._ring
+        if ring is None or self._last_stamp is None or self._windows_since_reset or self._first_stamp is None:
+            return []
+        end = self._last_stamp + self._period_ns
+        if end - self._first_stamp < int(round(self.settings.min_flush_s * _NS)):
+            return []
+        self._run_checks_until(end)
+        result = self._window(max(self._first_stamp, end - self._window_ns), end)
+        return [] if result is None else [result]
+
+    # ------------------------------------------------------------------------------------- internals
+
+    def _reset_state(self, *, time_jump: bool) -> None:
+        if self._ring is not None:
+            self._ring.clear()
+        self._tracker.reset()
+        self._last_stamp: int | None = None
+        self._first_stamp: int | None = None
+        self._next_check = 0
+        self._next_end = 0
+        self._last_end: int | None = None
+        self._windows_since_reset = 0
+        self._pending_flags: list[str] = ["time_jump"] if time_jump else []
+
+    def _note_late(self, stamp: int) -> None:
+        # context at or before an already emitted window's cut-off arrived too late to be used there
+        if self._last_end is not None and stamp <= self._last_end - self._guard_ns:
+            self.counters["late_context"] += 1
+
+    def _prune(self, history: list) -> None:
+        # keep what a window still open could need: the window, the anchor age and the guard
+        if self._last_stamp is None or len(history) < 64:
+            return
+        horizon = self._last_stamp - self._window_ns - int(round(self.settings.anchor_max_age_s * _NS)) - self._guard_ns
+        cut = bisect.bisect_left(history, (horizon, False))
+        if cut > 1:
+            del history[: cut - 1]
+
+    def _advance(self, stamp: int) -> list[tuple[VitalsEstimate, VitalsWaveform]]:
+        """Run the bin checks and complete the windows that end at or before ``stamp``."""
+        results = []
+        while self._next_end <= stamp:
+            self._run_checks_until(self._next_end)
+            result = self._window(self._next_end - self._window_ns, self._next_end)
+            if result is not None:
+                results.append(result)
+            self._next_end += self._hop_ns
+        self._run_checks_until(stamp)
+        return results
+
+    def _run_checks_until(self, stamp: int) -> None:
+        ring = self._ring
+        while self._next_check <= stamp:
+            check = self._next_check
+            span = ring.span(check - self._score_ns, check)
+            if span.stop > span.start:
+                profiles = ring.profiles[span]
+                receivers = profiles[:, :1] if self.settings.rx_combine == "rx1" else profiles
+                scores = np.abs(receivers).mean(axis=0).sum(axis=0)
+                gate = range_gate(
+                    self._range_bin_m,
+                    self._num_bins,
+                    depth_m=self._anchor_depth(check),
+                    near_m=self.settings.gate_near_m,
+                    far_m=self.settings.gate_far_m,
+                    min_range_m=self.settings.min_range_m,
+                    max_range_m=self.settings.max_range_m,
+                )
+                before = self._tracker.switches
+                self._tracker.update(scores, gate)
+                self.counters["bin_switches"] += self._tracker.switches - before
+            self._next_check += self._check_ns
+
+    def _anchor_depth(self, at_ns: int) -> float | None:
+        cutoff = at_ns - self._guard_ns
+        index = bisect.bisect_right(self._anchors, (cutoff, math.inf)) - 1
+        if index < 0:
+            return None
+        stamp, depth = self._anchors[index]
+        if cutoff - stamp > int(round(self.settings.anchor_max_age_s * _NS)):
+            return None
+        return depth
+
+    def _arm_moving(self, begin_ns: int, end_ns: int) -> bool:
+        lo = bisect.bisect_left(self._statuses, (begin_ns, False))
+        hi = bisect.bisect_right(self._statuses, (end_ns - self._guard_ns, True))
+        return any(moving for _, moving in self._statuses[lo:hi])
+
+    def _window(self, begin_ns: int, end_ns: int) -> tuple[VitalsEstimate, VitalsWaveform] | None:
+        ring = self._ring
+        span = ring.span(begin_ns, end_ns)
+        count = span.stop - span.start
+        chest_bin = self._tracker.bin
+        if count < 16 or chest_bin is None:
+            return None
+        s = self.settings
+        profiles = ring.profiles[span]
+        stamps = ring.stamps[span]
+        flags = list(self._pending_flags)
+        self._pending_flags = []
+        defects = FrameDefect(int(np.bitwise_or.reduce(ring.defects[span])))
+        flags += [name for bit, name in FLAG_NAMES.items() if defects & bit]
+        if ring.filled[span].any():
+            flags.append("gap")
+
+        receivers = profiles[:, :1, :] if s.rx_combine == "rx1" else profiles
+        chest_rx = receivers[:, :, chest_bin].T
+        weights = mrc_weights(chest_rx) if receivers.shape[1] > 1 else np.ones(1, dtype=np.complex128)
+        chest = weights.conj() @ chest_rx
+        lo = max(chest_bin - s.neighbour_bins, 0)
+        hi = min(chest_bin + s.neighbour_bins, self._num_bins - 1)
+        neighbours = np.einsum("r,mrb->bm", weights.conj(), receivers[:, :, lo : hi + 1])
+
+        fs = self._fs
+        phase = np.unwrap(np.angle(chest))
+        body = bool(np.abs(chest).max() > 0) and body_motion(np.diff(phase), fs, burst_ratio=s.motion_burst_ratio)
+        arm = self._arm_moving(begin_ns, end_ns)
+        if body:
+            flags.append("motion")
+        if arm:
+            flags.append("arm_motion")
+
+        result = None
+        if np.abs(chest).max() > 0:
+            result = self.algorithm.estimate(
+                phase, fs, self._wavelength, bin_signal=chest, neighbour_signals=neighbours
+            )
+            flags += [flag for flag in result.flags if flag not in flags]
+        trusted = not defects and not ((body or arm or "motion" in flags) and s.invalidate_on_motion)
+        hr = br = hr_quality = br_quality = None
+        peak_ns: list[int] = []
+        breath_mm = heart_mm = np.zeros(count, dtype=np.float32)
+        if result is not None:
+            hr, br = result.hr_bpm, result.br_bpm
+            hr_quality, br_quality = result.hr_quality_db, result.br_quality_db
+            relative = stamps - stamps[0]
+            samples = np.arange(count, dtype=np.float64)
+            peak_ns = [int(stamps[0] + round(v)) for v in np.interp(result.breath_peak_times_s * fs, samples, relative)]
+            breath_mm = result.breath_mm.astype(np.float32)
+            heart_mm = result.heart_mm.astype(np.float32)
+        hr_ok = hr is not None and hr_quality is not None and hr_quality >= s.hr_min_quality_db
+        br_ok = br is not None and br_quality is not None and br_quality >= s.br_min_quality_db
+        if result is not None and (not hr_ok or not br_ok):
+            flags.append("low_quality")
+        hr_valid = trusted and hr_ok
+        br_valid = trusted and br_ok
+        intervals = [float(b - a) / _NS for a, b in zip(peak_ns[:-1], peak_ns[1:], strict=True)]
+
+        self._seq += 1
+        self._windows_since_reset += 1
+        self._last_end = end_ns
+        self.counters["windows"] += 1
+        header = Header(stamp_ns=end_ns, frame_id="radar", seq=self._seq)
+        estimate = VitalsEstimate(
+            header=header,
+            algorithm=self.algorithm.name,
+            window_start_ns=int(stamps[0]),
+            window_end_ns=int(stamps[-1]),
+            hr_bpm=hr if hr_valid else None,
+            br_bpm=br if br_valid else None,
+            breath_peak_times_ns=peak_ns,
+            breath_intervals_s=intervals,
+            range_bin=int(chest_bin),
+            range_m=float(chest_bin * self._range_bin_m),
+            hr_quality_db=_finite_or_none(hr_quality),
+            br_quality_db=_finite_or_none(br_quality),
+            hr_valid=hr_valid,
+            br_valid=br_valid,
+            motion=body or arm or "motion" in flags,
+            flags=flags,
+            frames=count,
+        )
+        waveform = VitalsWaveform(
+            header=header,
+            algorithm=self.algorithm.name,
+            window_start_ns=int(stamps[0]),
+            sample_rate_hz=fs,
+            breath_mm=breath_mm,
+            heart_mm=heart_mm,
+        )
+        return estimate, waveform
+
+
+def _grid_at_or_after(stamp_ns: int, step_ns: int) -> int:
+    """Smallest multiple of ``step_ns`` that is >= ``stamp_ns``."""
+    return -(-stamp_ns // step_ns) * step_ns
+
+
+def _finite_or_none(value: float | None) -> float | None:
+    return value if value is not None and math.isfinite(value) else None
+

@@ -1,0 +1,133 @@
+"""Per-frame and per-window quality: defective frames, body motion, spectral peak-to-floor ratio."""
+
+from __future__ import annotations
+
+from enum import IntFlag
+
+import numpy as np
+
+__all__ = ["FrameDefect", "adc_rails", "body_motion", "frame_defects", "peak_to_floor_db"]
+
+
+class FrameDefect(IntFlag):
+    """Why a frame cannot be trusted; any defect in a window makes the window invalid [A]."""
+
+    NONE = 0
+    ZEROS = 1  # every sample is zero: the source delivered an empty buffer
+    SATURATED = 2  # samples at the ADC rails, or the source's SATURATED flag
+    STUCK_RX = 4  # one receiver's samples are all equal: a dead or stuck channel
+    INCOMPLETE = 8  # the source's INCOMPLETE flag or missing bytes (zero-filled)
+
+
+FLAG_NAMES: dict[FrameDefect, str] = {
+    FrameDefect.ZEROS: "zeros",
+    FrameDefect.SATURATED: "saturated",
+    FrameDefect.STUCK_RX: "stuck_rx",
+    FrameDefect.INCOMPLETE: "incomplete",
+}
+
+
+def adc_rails(sample_dtype: str, adc_bits: int) -> tuple[int, int]:
+    """Lowest and highest code of an ADC of ``adc_bits`` delivered as ``sample_dtype`` [ADC counts].
+
+    Signed samples span ``[-2^(b-1), 2^(b-1) - 1]``, offset-binary (uint16) ``[0, 2^b - 1]``.
+    """
+    if not 1 <= adc_bits <= 16:
+        raise ValueError(f"adc_bits must be 1..16, got {adc_bits}")
+    if sample_dtype == "uint16":
+        return 0, 2**adc_bits - 1
+    if sample_dtype == "int16":
+        return -(2 ** (adc_bits - 1)), 2 ** (adc_bits - 1) - 1
+    raise ValueError(f"sample_dtype must be 'int16' or 'uint16', got {sample_dtype!r}")
+
+
+def frame_defects(
+    adc: np.ndarray, rails: tuple[int, int], *, incomplete: bool = False, saturated: bool = False
+) -> FrameDefect:
+    """Defects of one frame of raw samples, shape (rx, chirps, samples) [A].
+
+    ``incomplete`` and ``saturated`` pass the source's own flags. A frame that reaches the rails is
+    flagged saturated: the phase of a clipped echo is not the chest's. The zero test checks the raw
+    samples, so an offset-binary frame of zeros (every sample at the bottom rail) counts as zeros.
+    """
+    if adc.ndim != 3:
+        raise ValueError(f"adc must have shape (rx, chirps, samples), got {adc.shape}")
+    per_rx = adc.reshape(adc.shape[0], -1)
+    high = per_rx.max(axis=1)
+    low = per_rx.min(axis=1)
+    defects = FrameDefect.NONE
+    if incomplete:
+        defects |= FrameDefect.INCOMPLETE
+    if not high.any() and not low.any():
+        return defects | FrameDefect.ZEROS
+    if saturated or high.max() >= rails[1] or low.min() <= rails[0]:
+        defects |= FrameDefect.SATURATED
+    if (high == low).any():
+        defects |= FrameDefect.STUCK_RX
+    return defects
+
+
+def body_motion(
+    phase_difference: np.ndarray,
+    fs: float,
+    *,
+    block_s: float = 1.0,
+    burst_ratio: float = 4.0,
+    max_step_rad: float = 0.8 * np.pi,
+) -> bool:
+    """Body movement from the radar itself: a burst of phase-derivative energy [A].
+
+    The RMS of the phase difference is taken in blocks of ``block_s``; breathing alone keeps every
+    block within a small factor of the median block (its velocity is smooth), while a posture change or
+    a gesture makes one block ``burst_ratio`` times larger. A single step above ``max_step_rad`` means
+    the chest moved faster than unwrapping can follow (lambda/4 per frame) and also counts.
+
+    Parameters
+    ----------
+    phase_difference : numpy.ndarray
+        [rad per sample], shape (M,), the difference *before* impulse removal.
+    fs : float
+        Sample rate [Hz].
+
+    Returns
+    -------
+    bool
+        True when the window holds body movement.
+    """
+    if not fs > 0:
+        raise ValueError(f"fs must be positive, got {fs}")
+    block = max(2, int(round(block_s * fs)))
+    count = phase_difference.size // block
+    if count < 3:
+        return False
+    blocks = phase_difference[: count * block].reshape(count, block)
+    rms = np.sqrt(np.mean(blocks * blocks, axis=1))
+    median = float(np.median(rms))
+    if median > 0 and float(rms.max()) > burst_ratio * median:
+        return True
+    # a run of steps near pi: faster than unwrapping can follow (isolated slips are Hampel's job)
+    fast = np.abs(phase_difference) > max_step_rad
+    return bool((fast[1:] & fast[:-1]).any())
+
+
+def peak_to_floor_db(
+    freqs: np.ndarray, spectrum: np.ndarray, low_hz: float, high_hz: float, peak_hz: float, *, exclude_hz: float = 0.1
+) -> float | None:
+    """Spectral peak-to-floor ratio [dB] of the line at ``peak_hz`` inside a band [A].
+
+    Peak: the largest magnitude within ``peak_hz ± exclude_hz / 2``. Floor: the median magnitude of the
+    band outside ``peak_hz ± exclude_hz``. ``20 log10(peak / floor)``; None when the floor is zero or
+    the band has no sample outside the exclusion.
+    """
+    if freqs.shape != spectrum.shape:
+        raise ValueError("freqs and spectrum must have the same shape")
+    band = (freqs >= low_hz) & (freqs <= high_hz)
+    near = band & (np.abs(freqs - peak_hz) <= 0.5 * exclude_hz)
+    rest = band & (np.abs(freqs - peak_hz) > exclude_hz)
+    if not near.any() or not rest.any():
+        return None
+    floor = float(np.median(spectrum[rest]))
+    peak = float(spectrum[near].max())
+    if not floor > 0 or not peak > 0:
+        return None
+    return float(20.0 * np.log10(peak / floor))

@@ -1,0 +1,234 @@
+"""RGB-D camera simulation: pinhole intrinsics, a z-buffered depth image of the torso, projected keypoints.
+
+The camera rides on the arm: its centre is the radar position plus ``camera.offset_m`` in the mount frame
+(forward, left, up; default 6 cm above the radar [A]) and its optical axis is parallel to the boresight.
+Optical frame: x right, y down, z forward, i.e. ``(-left, -up, forward)`` of the mount.
+
+Intrinsics [A]: square pixels, ``fx = (W / 2) / tan(hfov / 2)`` (69 degrees, a RealSense D435-like colour
+camera), principal point at the image centre ``((W - 1) / 2, (H - 1) / 2)``, no distortion; depth is
+registered to colour.
+
+Depth [A]: the torso surface (the same World surface the radar sees, including breathing) is sampled
+densely once and splatted into a 2x2-pixel z-buffer per render (``numpy.minimum.at``); the sample
+spacing is chosen so that a 2-pixel footprint closes the surface down to 0.4 m. Behind the body, the
+back wall and the floor (z = 0) are ray-cast analytically. Noise: Gaussian with ``noise.depth_mm`` rms
+at 1 m growing with depth squared (stereo depth error); ``noise.depth_invalid_fraction`` of pixels
+drop out at random, and pixels at depth jumps over 0.1 m (silhouettes) are invalid, as stereo cameras
+lose them; depth beyond ``max_depth_m`` is 0.
+
+Colour [A]: Lambert-shaded torso (a shirt colour) over a grey room; head, arms and legs are drawn as
+flat shapes from the projected keypoints so that the whole image path has a person to look at. Only
+the torso has depth.
+
+Keypoints [A]: the World's 17 COCO keypoints projected through the pinhole, plus ``noise.keypoint_px``
+Gaussian noise per axis; each drops out (score 0) with probability ``noise.keypoint_dropout``; points
+behind the camera or outside the image score 0; others score 0.75-0.95.
+
+Determinism: a render's noise comes from ``default_rng([seed, 0x43414d, round(t_s * 1e6)])``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from activevital.common.messages import CameraInfo, Header
+
+from .geometry import Pose
+from .scenario import Scenario
+from .world import World
+
+_NOISE_STREAM = 0x43414D
+_MIN_RANGE_M = 0.4
+_EDGE_JUMP_M = 0.1
+_SHIRT_BGR = np.array([150.0, 90.0, 60.0])
+_SKIN_BGR = (120, 150, 200)
+_LIMB_BGR = (140, 85, 55)
+_ROOM_BGR = 110
+_LIMBS = ((5, 7), (7, 9), (6, 8), (8, 10), (11, 13), (13, 15), (12, 14), (14, 16))
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """One RGB-D render.
+
+    Attributes
+    ----------
+    color_bgr
+        (H, W, 3) uint8 colour image.
+    depth
+        (H, W) uint16 depth in units of ``depth_scale_m``; 0 = invalid.
+    keypoints_px
+        (17, 2) float32 COCO keypoints (u right, v down), OpenCV pixel convention.
+    keypoint_scores
+        (17,) float32 confidence, 0 for a drop-out.
+    """
+
+    color_bgr: np.ndarray
+    depth: np.ndarray
+    keypoints_px: np.ndarray
+    keypoint_scores: np.ndarray
+
+
+class CameraSimulator:
+    """Renders the scenario's World from a camera riding on the arm.
+
+    Parameters
+    ----------
+    scenario
+        The scenario (camera and noise settings, seed).
+    world
+        The World to observe; built from ``scenario`` when None.
+    """
+
+    def __init__(self, scenario: Scenario, world: World | None = None) -> None:
+        self.scenario = scenario
+        self.world = world if world is not None else World(scenario)
+        cam = scenario.camera
+        self.width, self.height = cam.width, cam.height
+        self.fx = 0.5 * cam.width / math.tan(0.5 * math.radians(cam.hfov_deg))
+        self.fy = self.fx
+        self.cx = 0.5 * (cam.width - 1)
+        self.cy = 0.5 * (cam.height - 1)
+        spacing = 1.8 * _MIN_RANGE_M / self.fx
+        self._surface = self.world.surface(self.world.torso.sample(min(0.1, max(0.001, spacing))))
+        self._offset = np.asarray(cam.offset_m, float)
+        self._u = (np.arange(cam.width) - self.cx) / self.fx
+        self._v = (np.arange(cam.height) - self.cy) / self.fy
+
+    def camera_info(self) -> CameraInfo:
+        """Pinhole intrinsics; header stamp 0, frame_id ``camera_optical``."""
+        return CameraInfo(
+            header=Header(stamp_ns=0, frame_id="camera_optical"),
+            width=self.width,
+            height=self.height,
+            fx=self.fx,
+            fy=self.fy,
+            cx=self.cx,
+            cy=self.cy,
+            depth_scale_m=self.scenario.camera.depth_scale_m,
+        )
+
+    def camera_pose(self, radar_pose: Pose) -> Pose:
+        """The camera's pose: the radar's orientation, offset by ``camera.offset_m`` in the mount frame."""
+        position = radar_pose.position() + radar_pose.rotation() @ self._offset
+        return Pose(tuple(float(v) for v in position), radar_pose.yaw_rad, radar_pose.pitch_rad)
+
+    @staticmethod
+    def optical_rotation(pose: Pose) -> np.ndarray:
+        """(3, 3) columns = optical x (right), y (down), z (forward) in the base frame."""
+        rotation = pose.rotation()
+        return np.stack([-rotation[:, 1], -rotation[:, 2], rotation[:, 0]], axis=1)
+
+    def project(self, points_m: np.ndarray, radar_pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """Pinhole projection of (P, 3) base-frame points: ((P, 2) pixels (u, v), (P,) depth z [m])."""
+        pose = self.camera_pose(radar_pose)
+        optical = (np.asarray(points_m, float) - pose.position()) @ self.optical_rotation(pose)
+        z = optical[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self.fx * optical[:, 0] / z + self.cx
+            v = self.fy * optical[:, 1] / z + self.cy
+        return np.stack([u, v], axis=1), z
+
+    def _room_depth(self, pose: Pose, rotation: np.ndarray) -> np.ndarray:
+        """(H, W) [m] optical depth of the back wall and floor behind the body (inf where none)."""
+        position = pose.position()
+        depth = np.full((self.height, self.width), np.inf)
+        wall = self.scenario.clutter.back_wall_x_m
+        # A base-frame component of the ray (u, v, 1) is linear in u and v: an outer sum, no (H, W, 3) array.
+        for axis, plane in ((0, wall), (2, 0.0)):
+            if plane is None:
+                continue
+            row = rotation[axis]
+            denominator = row[0] * self._u[None, :] + row[1] * self._v[:, None] + row[2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                z = (plane - position[axis]) / denominator
+            depth = np.where((z > 0) & (z < depth), z, depth)
+        return depth
+
+    def render(self, t_s: float, radar_pose: Pose) -> CameraFrame:
+        """The colour image, depth image and keypoints at ``t_s`` with the radar at ``radar_pose``."""
+        if not math.isfinite(t_s):
+            raise ValueError(f"t_s must be finite, got {t_s}")
+        cam = self.scenario.camera
+        noise = self.scenario.noise
+        rng = np.random.default_rng([self.scenario.seed, _NOISE_STREAM, int(round(abs(t_s) * 1e6))])
+        pose = self.camera_pose(radar_pose)
+        rotation = self.optical_rotation(pose)
+        height, width = self.height, self.width
+        room = self._room_depth(pose, rotation)
+
+        surface = self._surface
+        points = (surface.positions_m(t_s) - pose.position()) @ rotation
+        normals = surface.normals @ rotation
+        facing = np.einsum("ij,ij->i", normals, points) < 0.0
+        points, normals = points[facing], normals[facing]
+        z = points[:, 2]
+        front = z > 0.05
+        points, normals, z = points[front], normals[front], z[front]
+        u = np.floor(self.fx * points[:, 0] / z + self.cx).astype(np.int64)
+        v = np.floor(self.fy * points[:, 1] / z + self.cy).astype(np.int64)
+        shade = np.clip(-np.einsum("ij,ij->i", normals, points) / z, 0.2, 1.0)
+        zbuf = np.full(height * width, np.inf)
+        splats = []
+        for du in (0, 1):
+            for dv in (0, 1):
+                uu, vv = u + du, v + dv
+                inside = (uu >= 0) & (uu < width) & (vv >= 0) & (vv < height)
+                index = vv[inside] * width + uu[inside]
+                np.minimum.at(zbuf, index, z[inside])
+                splats.append((index, z[inside], shade[inside]))
+        body = np.isfinite(zbuf).reshape(height, width)
+
+        color = np.full((height, width, 3), _ROOM_BGR, np.uint8)
+        keypoints_px, _ = self.project(self.world.keypoints_3d(t_s), radar_pose)
+        self._draw_limbs(color, keypoints_px, self.world.keypoints_3d(t_s), radar_pose)
+        flat_color = color.reshape(-1, 3)
+        for index, depth_values, shade_values in splats:
+            nearest = depth_values <= zbuf[index] + 1e-9
+            flat_color[index[nearest]] = (shade_values[nearest, None] * _SHIRT_BGR).astype(np.uint8)
+
+        depth_m = np.where(body, zbuf.reshape(height, width), room)
+        sigma = 1e-3 * noise.depth_mm * depth_m**2
+        finite = np.isfinite(depth_m)
+        noisy = np.where(finite, depth_m + sigma * rng.standard_normal((height, width)) * finite, 0.0)
+        valid = finite & (depth_m < cam.max_depth_m) & (rng.random((height, width)) >= noise.depth_invalid_fraction)
+        jump = np.zeros((height, width), bool)
+        filled = np.where(finite, depth_m, 1e3)
+        jump[:, 1:] |= np.abs(np.diff(filled, axis=1)) > _EDGE_JUMP_M
+        jump[1:, :] |= np.abs(np.diff(filled, axis=0)) > _EDGE_JUMP_M
+        valid &= ~jump
+        depth = np.where(valid, np.clip(np.rint(noisy / cam.depth_scale_m), 1, 65535), 0).astype(np.uint16)
+
+        keypoints, scores = self._keypoints(keypoints_px, rng, t_s, radar_pose)
+        return CameraFrame(color_bgr=color, depth=depth, keypoints_px=keypoints, keypoint_scores=scores)
+
+    def _draw_limbs(self, color: np.ndarray, pixels: np.ndarray, points_m: np.ndarray, radar_pose: Pose) -> None:
+        _, z = self.project(points_m, radar_pose)
+        if not (z > 0.05).all() or not np.isfinite(pixels).all():
+            return
+        scale = self.fx / float(np.median(z))
+        thickness = max(1, int(round(0.08 * scale)))
+        for a, b in _LIMBS:
+            pa = tuple(int(round(c)) for c in np.clip(pixels[a], -1e4, 1e4))
+            pb = tuple(int(round(c)) for c in np.clip(pixels[b], -1e4, 1e4))
+            cv2.line(color, pa, pb, _LIMB_BGR, thickness)
+        head = tuple(int(round(c)) for c in np.clip(pixels[0], -1e4, 1e4))
+        cv2.circle(color, head, max(1, int(round(0.1 * scale))), _SKIN_BGR, -1)
+
+    def _keypoints(
+        self, pixels: np.ndarray, rng: np.random.Generator, t_s: float, radar_pose: Pose
+    ) -> tuple[np.ndarray, np.ndarray]:
+        noise = self.scenario.noise
+        _, z = self.project(self.world.keypoints_3d(t_s), radar_pose)
+        noisy = pixels + noise.keypoint_px * rng.standard_normal(pixels.shape)
+        scores = rng.uniform(0.75, 0.95, len(pixels))
+        dropped = rng.random(len(pixels)) < noise.keypoint_dropout
+        outside = ~np.isfinite(noisy).all(axis=1) | (z <= 0.05)
+        outside |= (noisy[:, 0] < 0) | (noisy[:, 0] > self.width - 1) | (noisy[:, 1] < 0) | (noisy[:, 1] > self.height - 1)
+        scores[dropped | outside] = 0.0
+        noisy = np.where(np.isfinite(noisy), noisy, 0.0)
+        return noisy.astype(np.float32), scores.astype(np.float32)

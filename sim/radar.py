@@ -1,0 +1,385 @@
+"""FMCW radar synthesis: real IF samples of a 1 Tx / 3 Rx radar looking at a faceted torso and a room.
+
+Signal model (dsp-and-sim.md 3.1): for scatterer i at range R_i, delay tau_i = 2 R_i / c, receiver r at
+r*d along the mount's left axis, sample n of a chirp,
+
+    s[r, n] = sum_i A_i |H(f_i)| cos(2 pi (f0 tau_ir + S tau_i n / fs - S tau_i^2 / 2) + arg H(f_i)) + w
+
+with f_i = S tau_i the true beat frequency, tau_ir = (2 R_i - r d sin(angle to the mount's left)) / c
+(the receiver offset's phase taken at the sampled sweep's centre frequency), f0 the frequency at the
+first sample [P for S, fs, f0; sampling lets frequencies above fs/2 alias]. The
+residual video phase (-S tau^2/2) is kept. ``H`` is the IF chain evaluated analytically at each beat
+frequency: a 4th-order Butterworth anti-alias low-pass at ``aaf_cutoff_hz`` and a 2nd-order Butterworth
+high-pass at ``hpf_cutoff_hz`` (0.9 fs/2 and 80 kHz in the presets [A]), so no time-domain filter runs.
+
+Slow time: stop-and-hop within a chirp (dsp-and-sim.md 1.3: intra-chirp Doppler is about 1 um) [A]. The
+body is evaluated at the frame start and again at the last chirp; each scatterer's phase moves linearly
+over the chirps between the two, to first order (``cos(x + e) = cos x - e sin x``, exact to 1e-2 rad at
+the 24.8 mm/s unwrap limit). Common per-chirp phase jitter of ``phase_noise_mrad`` rms (LO noise of a
+7 ns delay is negligible [A]) enters the same way. Per frame the cost is one cos and one sin per
+(visible facet, sample) and two small matrix products; receivers and chirps share them.
+
+Scatterers:
+
+- Torso facets (physical optics, dsp-and-sim.md 3.4 [A]): amplitude
+  ``|Gamma| (k / sqrt(pi)) dA cos(theta) sinc(k ds sin_s) sinc(k dz sin_z) G(psi) / R^2``, where theta is
+  the angle between the facet normal and the line to the radar, sin_s/sin_z are that line's components
+  along the facet's two tangents (the exact integral of a flat facet's linear two-way phase, i.e. the
+  specular loss), ``|Gamma|^2`` = 0.38 for skin [A], ``k/sqrt(pi) dA`` the flat-plate RCS root
+  (``sigma = 4 pi A^2 / lambda^2``) and ``1/R^2`` the radar equation's two-way spreading
+  (``P_r ~ sigma / R^4``). Facets facing away (cos theta <= 0) are shadowed. Facets move with the
+  World's anterior-axis motion field, so their radial motion is d cos(angle) of the paper.
+- Beam: Gaussian one-way power pattern ``exp(-4 ln2 (psi / HPBW)^2)``, HPBW 80 degrees [A]; the two-way
+  amplitude factor ``G(psi)`` is that pattern (the geometric mean of equal Tx and Rx power gains).
+- Static clutter [A]: a chair back (point scatterer, ``chair_rcs_m2``) ``chair_distance_m`` behind the
+  chest anchor; walls as infinite planes whose specular image gives amplitude ``Gamma_w sqrt(pi) / D``
+  at the perpendicular distance D (``sigma = pi D^2 Gamma_w^2``); Tx-to-Rx leakage at 5 cm,
+  ``leakage_db`` above the 1 m chest return, fixed in the radar frame. Walls beyond R_max fold back
+  through the anti-alias filter's stop band. Nothing shadows the room behind the subject [A].
+- ``subject.present = false`` removes the torso's echo (an empty room); the calibration below still
+  uses the subject's reference so that noise and ADC scale do not change.
+- Thermal noise: white Gaussian, its level set once so that the chest bin's SNR (max |X|^2 of the
+  Hann-windowed range FFT of one chirp over the noise power in a bin) equals ``snr_db`` with the radar
+  1 m in front of the chest anchor along its normal, aimed at it, body at rest; it then stays fixed in
+  ADC counts, so other geometries get the SNR their physics gives.
+- Quantisation: the reference frame's peak (chest plus room plus leakage) plus 4 noise sigmas sits at
+  -6 dBFS of the ``adc_bits`` ADC [A]; samples are rounded and clipped to the int16 rails, so a radar
+  much closer than the reference, or strong clutter, saturates as a real front end does.
+
+Determinism: the noise of frame ``frame_index`` comes from ``default_rng([seed, 0x52414441,
+frame_index])``, so a frame is a pure function of (scenario, frame index, time, pose).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from activevital.common.errors import ConfigError
+from activevital.common.messages import SPEED_OF_LIGHT_M_S, RadarConfig
+
+from .geometry import Pose
+from .scenario import Scenario, radar_preset
+from .world import World
+
+_C = SPEED_OF_LIGHT_M_S
+_LEAKAGE_RANGE_M = 0.05
+_HEADROOM = 0.5  # -6 dBFS
+_NOISE_PEAK_SIGMAS = 4.0
+_NOISE_STREAM = 0x52414441
+_REFERENCE_RANGE_M = 1.0
+
+
+@dataclass(frozen=True)
+class Scatterers:
+    """The scattering centres of one instant, as the synthesis sees them (P of them).
+
+    Attributes
+    ----------
+    range_m
+        (P,) [m] one-way range from the radar.
+    amplitude
+        (P,) [-] complex amplitude at receiver 0 after the IF filters, with its carrier phase.
+    beat_frequency_hz
+        (P,) [Hz] true (unaliased) beat frequency.
+    is_body
+        (P,) [-] true for torso facets.
+    anterior_projection
+        (P,) [-] dR / d(anterior displacement): the torso's anterior axis dotted with the unit line from
+        the radar to the facet (0 for clutter).
+    heart_gain, breath_gain
+        (P,) [-] the World's motion gains of each facet (0 for clutter).
+    """
+
+    range_m: np.ndarray
+    amplitude: np.ndarray
+    beat_frequency_hz: np.ndarray
+    is_body: np.ndarray
+    anterior_projection: np.ndarray
+    heart_gain: np.ndarray
+    breath_gain: np.ndarray
+
+
+def if_filter_response(config: RadarConfig, frequency_hz: np.ndarray) -> np.ndarray:
+    """Complex response of the IF chain (anti-alias low-pass times high-pass) at ``frequency_hz``.
+
+    4th-order Butterworth low-pass at ``config.aaf_cutoff_hz`` and 2nd-order Butterworth high-pass at
+    ``config.hpf_cutoff_hz``; a cut-off of None omits that filter.
+    """
+    f = np.asarray(frequency_hz, dtype=float)
+    response = np.ones(f.shape, dtype=complex)
+    if config.aaf_cutoff_hz is not None:
+        s = 1j * f / config.aaf_cutoff_hz
+        response /= (s * s + 0.7653668647 * s + 1.0) * (s * s + 1.8477590650 * s + 1.0)
+    if config.hpf_cutoff_hz is not None:
+        s = 1j * f / config.hpf_cutoff_hz
+        response *= s * s / (s * s + math.sqrt(2.0) * s + 1.0)
+    return response
+
+
+class RadarSimulator:
+    """Synthesises the ADC frames of the scenario's radar.
+
+    Parameters
+    ----------
+    scenario
+        The scenario (radar settings, clutter, seed).
+    world
+        The World to observe; built from ``scenario`` when None.
+    config
+        Chirp configuration; ``radar_preset(scenario.radar.preset)`` when None. Real samples only.
+    """
+
+    def __init__(self, scenario: Scenario, world: World | None = None, config: RadarConfig | None = None) -> None:
+        self.scenario = scenario
+        self.world = world if world is not None else World(scenario)
+        self.config = config if config is not None else radar_preset(scenario.radar.preset)
+        cfg = self.config
+        if cfg.complex_iq or cfg.sample_dtype != "int16":
+            raise ConfigError("the radar simulator synthesises real int16 samples: set complex_iq false, sample_dtype int16")
+        settings = scenario.radar
+        self._f0_hz = cfg.start_frequency_hz + cfg.slope_hz_per_s * cfg.adc_start_s
+        self._k = 2.0 * math.pi / cfg.wavelength_m
+        self._n = np.arange(cfg.samples_per_chirp, dtype=np.float32)
+        self._rx = np.arange(cfg.num_rx, dtype=float)
+        self._chirp = np.arange(cfg.chirps_per_frame, dtype=np.float32)
+        self._gamma = math.sqrt(settings.skin_power_reflectivity)
+        self._beam_coeff = 4.0 * math.log(2.0) / math.radians(settings.beamwidth_deg) ** 2
+        self._facets = self.world.surface(self.world.torso.sample(settings.facet_size_m))
+        samples = self._facets.samples
+        self._facet_area = samples.area_m2
+        self._facet_size_s = samples.size_s_m
+        self._facet_size_z = samples.size_z_m
+        clutter = scenario.clutter
+        self._points_m = np.zeros((0, 3))
+        self._points_rcs_root = np.zeros(0)
+        if clutter.chair:
+            chair = np.asarray(scenario.subject.chest_position_m) - clutter.chair_distance_m * self.world.anterior_axis
+            self._points_m = chair[None, :]
+            self._points_rcs_root = np.array([math.sqrt(clutter.chair_rcs_m2)])
+        self._walls: list[tuple[np.ndarray, float]] = []
+        if clutter.back_wall_x_m is not None:
+            self._walls.append((np.array([1.0, 0.0, 0.0]), clutter.back_wall_x_m))
+        if clutter.side_wall_y_m is not None:
+            self._walls.append((np.array([0.0, 1.0, 0.0]), clutter.side_wall_y_m))
+        self._leakage_amplitude = 0.0
+        self._noise_sigma = 0.0
+        self._counts_per_unit = 1.0
+        self._calibrate()
+
+    # ----------------------------------------------------------------------------------------------
+    # Scatterers
+
+    def _beam(self, boresight: np.ndarray, unit: np.ndarray) -> np.ndarray:
+        psi = np.arccos(np.clip(unit @ boresight, -1.0, 1.0))
+        return np.exp(-self._beam_coeff * psi * psi)
+
+    def _body_scatterers(
+        self, positions: np.ndarray, delta_m: np.ndarray | None, pose: Pose
+    ) -> tuple[np.ndarray, ...]:
+        """Visible facets: (amplitude, range, radial change over the frame, unit line, index)."""
+        facets = self._facets
+        if len(positions) == 0:
+            empty = np.zeros(0)
+            return empty, empty, empty, np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+        rotation = pose.rotation()
+        line = positions - pose.position()
+        rng = np.sqrt(np.einsum("ij,ij->i", line, line))
+        unit = line / rng[:, None]
+        cos_theta = -np.einsum("ij,ij->i", facets.normals, unit)
+        visible = np.flatnonzero(cos_theta > 0.0)
+        unit = unit[visible]
+        rng = rng[visible]
+        cos_theta = cos_theta[visible]
+        sin_s = np.einsum("ij,ij->i", facets.tangent_s[visible], unit)
+        sin_z = np.einsum("ij,ij->i", facets.tangent_z[visible], unit)
+        k = self._k
+        specular = np.sinc(k * self._facet_size_s[visible] * sin_s / np.pi) * np.sinc(
+            k * self._facet_size_z[visible] * sin_z / np.pi
+        )
+        amplitude = (
+            self._gamma * (k / math.sqrt(math.pi)) * self._facet_area[visible] * cos_theta * specular
+        ) * self._beam(rotation[:, 0], unit) / (rng * rng)
+        radial_change = np.zeros_like(rng) if delta_m is None else np.einsum("ij,ij->i", delta_m[visible], unit)
+        return amplitude, rng, radial_change, unit, visible
+
+    def _room_scatterers(self, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Chair and walls: (amplitude, range, unit line)."""
+        position = pose.position()
+        boresight = pose.boresight()
+        amps, ranges, units = [], [], []
+        if len(self._points_m):
+            line = self._points_m - position
+            rng = np.linalg.norm(line, axis=1)
+            unit = line / rng[:, None]
+            amps.append(self._points_rcs_root * self._beam(boresight, unit) / rng**2)
+            ranges.append(rng)
+            units.append(unit)
+        gamma_wall = self.scenario.clutter.wall_reflectivity
+        for normal, offset in self._walls:
+            signed = offset - float(normal @ position)
+            distance = abs(signed)
+            if distance < 0.05:
+                continue
+            unit = (np.sign(signed) * normal)[None, :]
+            amps.append(np.array([gamma_wall * math.sqrt(math.pi) / distance]) * self._beam(boresight, unit))
+            ranges.append(np.array([distance]))
+            units.append(unit)
+        if not amps:
+            return np.zeros(0), np.zeros(0), np.zeros((0, 3))
+        return np.concatenate(amps), np.concatenate(ranges), np.concatenate(units)
+
+    def scatterers(self, t_s: float, radar_pose: Pose) -> Scatterers:
+        """Every scattering centre at ``t_s`` seen from ``radar_pose`` (for analysis and tests)."""
+        positions = self._facets.positions_m(t_s)
+        if not self.scenario.subject.present:
+            positions = positions[:0]
+        amp_b, rng_b, _, unit_b, visible = self._body_scatterers(positions, None, radar_pose)
+        amp_r, rng_r, _ = self._room_scatterers(radar_pose)
+        amp_l = np.array([self._leakage_amplitude])
+        amplitude = np.concatenate([amp_b, amp_r, amp_l])
+        rng = np.concatenate([rng_b, rng_r, [_LEAKAGE_RANGE_M]])
+        tau = 2.0 * rng / _C
+        beat = self.config.slope_hz_per_s * tau
+        phase = 2.0 * math.pi * (self._f0_hz * tau - 0.5 * self.config.slope_hz_per_s * tau * tau)
+        response = if_filter_response(self.config, beat)
+        n_room = len(amp_r) + 1
+        zeros = np.zeros(n_room)
+        return Scatterers(
+            range_m=rng,
+            amplitude=amplitude * response * np.exp(1j * np.mod(phase, 2.0 * math.pi)),
+            beat_frequency_hz=beat,
+            is_body=np.concatenate([np.ones(len(amp_b), bool), np.zeros(n_room, bool)]),
+            anterior_projection=np.concatenate([unit_b @ self.world.anterior_axis, zeros]),
+            heart_gain=np.concatenate([self._facets.heart_gain[visible], zeros]),
+            breath_gain=np.concatenate([self._facets.breath_gain[visible], zeros]),
+        )
+
+    # ----------------------------------------------------------------------------------------------
+    # Synthesis
+
+    def _synthesise(
+        self,
+        amplitude: np.ndarray,
+        rng: np.ndarray,
+        dphase_per_chirp: np.ndarray,
+        rx_sine: np.ndarray,
+        chirp_phase: np.ndarray,
+    ) -> np.ndarray:
+        """(rx, chirps, samples) float32 noise-free IF samples of point scatterers (module docstring)."""
+        cfg = self.config
+        tau = 2.0 * rng / _C
+        beat = cfg.slope_hz_per_s * tau
+        response = if_filter_response(cfg, beat)
+        base_phase = 2.0 * math.pi * (self._f0_hz * tau - 0.5 * cfg.slope_hz_per_s * tau * tau) + np.angle(response)
+        # The receivers' extra delay also shifts the beat frequency; its phase is exact at the sampled
+        # sweep's centre and off by under 0.06 rad at the chirp's ends.
+        rx_phase = (-2.0 * math.pi * cfg.center_frequency_hz * cfg.rx_spacing_m / _C) * np.outer(self._rx, rx_sine)
+        phase = np.mod(base_phase[None, :] + rx_phase, 2.0 * math.pi)
+        magnitude = amplitude * np.abs(response)
+        w_re = (magnitude * np.cos(phase)).astype(np.float32)
+        w_im = (magnitude * np.sin(phase)).astype(np.float32)
+        weights = np.concatenate([w_re, w_im, w_re * dphase_per_chirp.astype(np.float32), w_im * dphase_per_chirp.astype(np.float32)])
+        omega = (2.0 * math.pi * beat / cfg.sample_rate_hz).astype(np.float32)
+        fast = np.outer(omega, self._n)
+        cos_part = weights @ np.cos(fast)
+        sin_part = weights @ np.sin(fast)
+        nrx = cfg.num_rx
+        real = cos_part[:nrx] - sin_part[nrx : 2 * nrx]
+        imag = sin_part[:nrx] + cos_part[nrx : 2 * nrx]
+        imag_ramp = sin_part[2 * nrx : 3 * nrx] + cos_part[3 * nrx :]
+        # cos(x + e) ~ cos x - e sin x with e = chirp jitter + chirp index * per-chirp phase step.
+        return (
+            real[:, None, :]
+            - chirp_phase.astype(np.float32)[None, :, None] * imag[:, None, :]
+            - self._chirp[None, :, None] * imag_ramp[:, None, :]
+        )
+
+    def _scene(self, t_s: float, pose: Pose, rest: bool = False, body_only: bool = False) -> tuple[np.ndarray, ...]:
+        """Amplitude, range, phase step per chirp and receiver sine of every scatterer of a frame."""
+        facets = self._facets
+        if rest:
+            positions, delta = facets.rest_positions_m, None
+        else:
+            cfg = self.config
+            t_last = t_s + (cfg.chirps_per_frame - 1) * cfg.chirp_repetition_s
+            positions = facets.positions_m(t_s)
+            delta = (facets.displacement_m(t_last) - facets.displacement_m(t_s))[:, None] * self.world.anterior_axis + (
+                self.world.body_offset_m(t_last) - self.world.body_offset_m(t_s)
+            )
+        if not (rest or self.scenario.subject.present):
+            positions, delta = positions[:0], delta[:0]
+        amp_b, rng_b, radial_b, unit_b, _ = self._body_scatterers(positions, delta, pose)
+        steps = max(self.config.chirps_per_frame - 1, 1)
+        dphase_b = (2.0 * self._k / steps) * radial_b
+        left = pose.rotation()[:, 1]
+        if body_only:
+            return amp_b, rng_b, dphase_b, unit_b @ left
+        amp_r, rng_r, unit_r = self._room_scatterers(pose)
+        return (
+            np.concatenate([amp_b, amp_r, [self._leakage_amplitude]]),
+            np.concatenate([rng_b, rng_r, [_LEAKAGE_RANGE_M]]),
+            np.concatenate([dphase_b, np.zeros(len(amp_r) + 1)]),
+            np.concatenate([unit_b @ left, unit_r @ left, [0.0]]),
+        )
+
+    def _reference_pose(self) -> Pose:
+        anchor = np.asarray(self.scenario.subject.chest_position_m, float)
+        normal = self.world.chest_normal(0.0)
+        return Pose.looking_at(anchor + _REFERENCE_RANGE_M * normal, anchor)
+
+    def _calibrate(self) -> None:
+        """Set leakage, noise level and ADC scale from the 1 m normal-incidence reference (docstring)."""
+        cfg = self.config
+        pose = self._reference_pose()
+        amp, rng, dphase, rx_sine = self._scene(0.0, pose, rest=True, body_only=True)
+        chirp_phase = np.zeros(cfg.chirps_per_frame)
+        tau = 2.0 * rng / _C
+        carrier = np.exp(1j * 2.0 * math.pi * self._f0_hz * tau) * if_filter_response(cfg, cfg.slope_hz_per_s * tau)
+        chest_amplitude = float(abs(np.sum(amp * carrier)))
+        self._leakage_amplitude = chest_amplitude * 10.0 ** (self.scenario.radar.leakage_db / 20.0)
+        chest = self._synthesise(amp, rng, dphase, rx_sine, chirp_phase)[0, 0].astype(float)
+        window = np.hanning(cfg.samples_per_chirp)
+        spectrum = np.abs(np.fft.rfft(window * (chest - chest.mean()))) ** 2
+        centre = int(round(_REFERENCE_RANGE_M / cfg.range_bin_m))
+        signal_power = float(spectrum[max(centre - 3, 0) : centre + 4].max())
+        noise_power = signal_power / 10.0 ** (self.scenario.radar.snr_db / 10.0)
+        self._noise_sigma = math.sqrt(noise_power / float(np.sum(window * window)))
+        full = self._synthesise(*self._scene(0.0, pose, rest=True), chirp_phase)
+        peak = float(np.abs(full).max()) + _NOISE_PEAK_SIGMAS * self._noise_sigma
+        full_scale = 2 ** (cfg.adc_bits - 1) - 1
+        self._counts_per_unit = _HEADROOM * full_scale / peak
+
+    @property
+    def noise_sigma_counts(self) -> float:
+        """[ADC counts] rms thermal noise per sample."""
+        return self._noise_sigma * self._counts_per_unit
+
+    def frame(self, frame_index: int, t_s: float, radar_pose: Pose) -> np.ndarray:
+        """(rx, chirps, samples) int16 real IF samples of the frame starting at ``t_s``.
+
+        Parameters
+        ----------
+        frame_index
+            Frame counter (>= 0); selects the frame's noise draw.
+        t_s
+            [s] scenario time of the frame's first chirp.
+        radar_pose
+            Radar mount pose during the frame (base frame).
+        """
+        if frame_index < 0:
+            raise ValueError(f"frame_index must be >= 0, got {frame_index}")
+        if not math.isfinite(t_s):
+            raise ValueError(f"t_s must be finite, got {t_s}")
+        cfg = self.config
+        rng = np.random.default_rng([self.scenario.seed, _NOISE_STREAM, frame_index])
+        chirp_phase = 1e-3 * self.scenario.radar.phase_noise_mrad * rng.standard_normal(cfg.chirps_per_frame)
+        clean = self._synthesise(*self._scene(t_s, radar_pose), chirp_phase)
+        noise = rng.standard_normal(clean.shape, dtype=np.float32)
+        counts = clean * np.float32(self._counts_per_unit) + noise * np.float32(self.noise_sigma_counts)
+        full_scale = 2 ** (cfg.adc_bits - 1) - 1
+        np.rint(counts, out=counts)
+        np.clip(counts, -full_scale - 1, full_scale, out=counts)
+        return counts.astype(np.int16)

@@ -1,0 +1,396 @@
+"""Scenario files: the simulated world as a JSON document, built-in scenarios, random subjects, radar presets.
+
+A scenario describes one subject in front of the robot for ``duration_s`` seconds: where the chest is, how
+the torso is turned, how the subject breathes and how the heart moves the chest wall, random body
+movements, the radar preset and its SNR, the arm's start pose and limits, camera and noise settings, and
+the static clutter of the room. Every key is optional and has a default; an unknown key at any level is an
+error that names it. Units are in the key names (``_m``, ``_deg``, ``_mm``, ``_bpm``, ``_s``).
+
+Frames: positions are in the robot base frame (x forward, y left, z up). ``subject.yaw_deg`` rotates the
+torso about +z; 0 means the subject faces the robot (chest normal along -x). ``subject.pitch_deg`` is a
+lean back (positive tilts the chest normal up). ``arm.start_yaw_deg`` is the radar boresight yaw about +z;
+0 points the boresight along +x.
+
+Provenance: the FMCW numbers of the presets are the paper's [P] as derived in dsp-and-sim.md 1.3 [V];
+32 chirps per frame, the filter cut-offs, every default of the body, noise, arm and clutter are ours [A]
+unless the field description says otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from activevital.common.errors import ConfigError
+from activevital.common.messages import SPEED_OF_LIGHT_M_S, Header, RadarConfig
+
+Vec3 = tuple[float, float, float]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Breathing(_Section):
+    """Respiratory chest motion; the waveform is non-sinusoidal and varies from breath to breath."""
+
+    rate_bpm: float = Field(default=12.0, gt=2.0, le=60.0, description="[breaths/min] mean breathing rate")
+    depth_mm: float = Field(
+        default=5.0, ge=0.0, le=30.0, description="[mm] peak-to-peak anterior-posterior motion at the sternum"
+    )
+    rate_variability: float = Field(
+        default=0.08, ge=0.0, le=0.5, description="[-] coefficient of variation of the breath intervals"
+    )
+    depth_variability: float = Field(
+        default=0.1, ge=0.0, le=0.5, description="[-] coefficient of variation of the per-breath depth [A]"
+    )
+    inhale_fraction: float = Field(
+        default=0.4, gt=0.1, lt=0.9, description="[-] mean fraction of a breath spent inhaling [A]"
+    )
+
+
+class Heart(_Section):
+    """Cardiac chest-wall motion: a localised pulse at the precordium plus a whole-body ballistic term."""
+
+    rate_bpm: float = Field(default=72.0, ge=30.0, le=200.0, description="[bpm] mean heart rate")
+    displacement_mm: float = Field(
+        default=0.3, ge=0.0, le=3.0, description="[mm] peak-to-peak chest-wall motion at the precordium"
+    )
+    hrv_sdnn_ms: float = Field(
+        default=40.0, ge=0.0, le=200.0, description="[ms] standard deviation of the inter-beat intervals"
+    )
+    bcg_mm: float = Field(
+        default=0.04, ge=0.0, le=1.0, description="[mm] peak-to-peak whole-body ballistocardiographic motion [A]"
+    )
+
+
+class Movement(_Section):
+    """One random body movement: a raised-cosine step of the whole body."""
+
+    start_s: float = Field(ge=0.0, description="[s] start of the movement")
+    duration_s: float = Field(gt=0.0, le=60.0, description="[s] duration of the movement")
+    amplitude_mm: float = Field(ge=-500.0, le=500.0, description="[mm] size of the step")
+    direction: Vec3 | None = Field(
+        default=None,
+        description="[-] step direction in the base frame; None draws one from the seed (mostly anterior-posterior)",
+    )
+
+
+class Subject(_Section):
+    """The person: chest anchor, torso orientation and size, breathing, heart, body motion."""
+
+    present: bool = Field(
+        default=True, description="[-] false: an empty room (no body echo or image); the World still runs"
+    )
+    chest_position_m: Vec3 = Field(
+        default=(1.0, 0.0, 1.05), description="[m] the chest anchor on the torso surface, base frame"
+    )
+    yaw_deg: float = Field(default=0.0, ge=-180.0, le=180.0, description="[deg] torso rotation about +z, 0 faces the robot")
+    pitch_deg: float = Field(default=0.0, ge=-45.0, le=45.0, description="[deg] lean back (positive tilts the chest up)")
+    breathing: Breathing = Field(default_factory=Breathing)
+    heart: Heart = Field(default_factory=Heart)
+    movements: list[Movement] = Field(default_factory=list, description="[-] scripted body movements")
+    random_movements_per_min: float = Field(
+        default=0.0, ge=0.0, le=30.0, description="[1/min] rate of extra Poisson-timed body movements [A]"
+    )
+    sway_mm: float = Field(default=0.5, ge=0.0, le=20.0, description="[mm] rms postural sway below 0.05 Hz, per axis [A]")
+    shoulder_width_m: float = Field(
+        default=0.36, gt=0.2, le=0.6, description="[m] distance between the shoulder keypoints [A]"
+    )
+    shoulder_to_hip_m: float = Field(
+        default=0.5, gt=0.25, le=0.8, description="[m] vertical distance between shoulder and hip keypoints [A]"
+    )
+    torso_half_width_m: float = Field(default=0.16, gt=0.08, le=0.3, description="[m] half width of the torso section")
+    torso_half_depth_m: float = Field(default=0.10, gt=0.05, le=0.2, description="[m] half depth of the torso section")
+
+
+class RadarSettings(_Section):
+    """Which chirp configuration, how much noise, and the scattering model's knobs."""
+
+    preset: Literal["paper", "band_consistent"] = Field(default="paper", description="[enum] radar_preset() name")
+    snr_db: float = Field(
+        default=20.0, ge=-20.0, le=80.0, description="[dB] chest-bin SNR at 1 m, normal incidence, after the range FFT"
+    )
+    phase_noise_mrad: float = Field(default=2.0, ge=0.0, le=100.0, description="[mrad] rms common phase jitter per chirp")
+    leakage_db: float = Field(
+        default=10.0, ge=-60.0, le=60.0, description="[dB] Tx-to-Rx leakage amplitude relative to the 1 m chest return"
+    )
+    beamwidth_deg: float = Field(default=80.0, gt=5.0, le=180.0, description="[deg] one-way half-power beamwidth")
+    facet_size_m: float = Field(default=0.016, ge=0.008, le=0.04, description="[m] edge of the torso's scattering facets")
+    skin_power_reflectivity: float = Field(default=0.38, gt=0.0, le=1.0, description="[-] |Gamma|^2 of skin at 60 GHz")
+
+
+class Clutter(_Section):
+    """Static scatterers of the room."""
+
+    chair: bool = Field(default=True, description="[-] a chair back behind the subject")
+    chair_distance_m: float = Field(default=0.35, gt=0.1, le=2.0, description="[m] chair back behind the chest anchor")
+    chair_rcs_m2: float = Field(default=0.05, gt=0.0, le=10.0, description="[m^2] radar cross-section of the chair back")
+    back_wall_x_m: float | None = Field(default=3.5, gt=0.5, description="[m] plane x = this, facing the robot; None: no wall")
+    side_wall_y_m: float | None = Field(default=-2.0, description="[m] plane y = this; None: no wall")
+    wall_reflectivity: float = Field(default=0.5, ge=0.0, le=1.0, description="[-] amplitude reflection coefficient of walls")
+
+
+class Arm(_Section):
+    """Start pose and limits of the radar mount."""
+
+    start_position_m: Vec3 = Field(default=(0.0, 0.0, 1.05), description="[m] radar position at start, base frame")
+    start_yaw_deg: float = Field(default=0.0, ge=-180.0, le=180.0, description="[deg] boresight yaw at start")
+    start_pitch_deg: float = Field(default=0.0, ge=-60.0, le=60.0, description="[deg] boresight pitch at start (down positive)")
+    max_speed_m_s: float = Field(default=0.25, gt=0.0, le=2.0, description="[m/s] translational speed limit")
+    max_accel_m_s2: float = Field(default=0.5, gt=0.0, le=20.0, description="[m/s^2] translational acceleration limit")
+    max_angular_speed_deg_s: float = Field(default=45.0, gt=0.0, le=720.0, description="[deg/s] yaw and pitch rate limit")
+    max_angular_accel_deg_s2: float = Field(default=90.0, gt=0.0, le=7200.0, description="[deg/s^2] yaw and pitch acceleration limit")
+    workspace_min_m: Vec3 = Field(default=(-0.3, -0.7, 0.4), description="[m] lower corner of the reachable box")
+    workspace_max_m: Vec3 = Field(default=(0.7, 0.7, 1.6), description="[m] upper corner of the reachable box")
+    jitter_mm: float = Field(default=0.02, ge=0.0, le=5.0, description="[mm] rms tracking jitter per axis, 0.5-5 Hz")
+
+
+class Camera(_Section):
+    """The RGB-D camera riding on the arm."""
+
+    width: int = Field(default=320, ge=32, le=1920, description="[px] image width")
+    height: int = Field(default=240, ge=32, le=1080, description="[px] image height")
+    hfov_deg: float = Field(default=69.0, gt=10.0, lt=170.0, description="[deg] horizontal field of view")
+    offset_m: Vec3 = Field(
+        default=(0.0, 0.0, 0.06), description="[m] camera centre relative to the radar, mount frame (forward, left, up)"
+    )
+    depth_scale_m: float = Field(default=0.001, gt=0.0, le=0.1, description="[m] metres per depth unit")
+    max_depth_m: float = Field(default=6.0, gt=0.2, le=60.0, description="[m] depth beyond this is invalid")
+
+
+class Noise(_Section):
+    """Camera-side noise."""
+
+    keypoint_px: float = Field(default=2.0, ge=0.0, le=100.0, description="[px] rms keypoint position noise per axis")
+    keypoint_dropout: float = Field(default=0.02, ge=0.0, le=1.0, description="[-] probability that a keypoint drops out")
+    depth_mm: float = Field(default=5.0, ge=0.0, le=500.0, description="[mm] rms depth noise at 1 m (grows with depth^2)")
+    depth_invalid_fraction: float = Field(default=0.01, ge=0.0, le=1.0, description="[-] fraction of random invalid pixels")
+
+
+class Scenario(_Section):
+    """One simulated session: the subject, the room, the radar, the arm and the camera."""
+
+    name: str = Field(default="unnamed", min_length=1, max_length=128, description="[-] scenario name")
+    seed: int = Field(default=0, ge=0, lt=2**63, description="[-] seed of every random draw")
+    duration_s: float = Field(default=75.0, gt=0.0, le=3600.0, description="[s] length of the session")
+    subject: Subject = Field(default_factory=Subject)
+    radar: RadarSettings = Field(default_factory=RadarSettings)
+    clutter: Clutter = Field(default_factory=Clutter)
+    arm: Arm = Field(default_factory=Arm)
+    camera: Camera = Field(default_factory=Camera)
+    noise: Noise = Field(default_factory=Noise)
+
+
+# --------------------------------------------------------------------------------------------------
+# Built-in scenarios
+
+_BUILTINS: dict[str, dict] = {
+    # The paper's static setting [P]: the subject faces the radar at about 1 m, aimed at the anchor.
+    "aligned": {
+        "name": "aligned",
+        "seed": 1,
+        "subject": {"chest_position_m": [1.0, 0.0, 1.05], "yaw_deg": 0.0},
+        "arm": {"start_position_m": [0.0, 0.0, 1.05], "start_yaw_deg": 0.0},
+    },
+    # Off-axis and rotated: the robot starts beside the subject, who sits turned away [A].
+    "unconstrained": {
+        "name": "unconstrained",
+        "seed": 2,
+        "subject": {
+            "chest_position_m": [1.0, -0.15, 1.05],
+            "yaw_deg": 35.0,
+            "movements": [{"start_s": 40.0, "duration_s": 1.5, "amplitude_mm": 8.0}],
+        },
+        "arm": {"start_position_m": [0.0, 0.25, 0.95], "start_yaw_deg": 0.0},
+    },
+}
+
+
+def builtin_scenarios() -> list[str]:
+    """Names accepted by :func:`load_scenario` without a file."""
+    return sorted(_BUILTINS)
+
+
+def _format_validation_error(error: ValidationError, source: str) -> str:
+    lines = []
+    for item in error.errors():
+        path = ".".join(str(p) for p in item["loc"]) or "<root>"
+        if item["type"] == "extra_forbidden":
+            lines.append(f"{source}: unknown key '{path}'")
+        else:
+            lines.append(f"{source}: {path}: {item['msg']} (got {item.get('input')!r})")
+    return "; ".join(lines)
+
+
+def scenario_from_dict(data: dict, source: str = "<scenario>") -> Scenario:
+    """Validate a decoded scenario document.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``source``, each offending key path (e.g. ``subject.heart.rate_bpm``) and what was expected.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: a scenario must be a JSON object, got {type(data).__name__}")
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as error:
+        raise ConfigError(_format_validation_error(error, source)) from None
+
+
+def load_scenario(name_or_path: str | pathlib.Path) -> Scenario:
+    """A built-in scenario by name, or a scenario JSON file.
+
+    Parameters
+    ----------
+    name_or_path
+        One of :func:`builtin_scenarios` or the path of a JSON file.
+
+    Raises
+    ------
+    ConfigError
+        The file is missing or not JSON, or a key is unknown or out of range (the message names the file
+        and the key path).
+    """
+    if isinstance(name_or_path, str) and name_or_path in _BUILTINS and not pathlib.Path(name_or_path).exists():
+        return scenario_from_dict(_BUILTINS[name_or_path], f"built-in scenario '{name_or_path}'")
+    path = pathlib.Path(name_or_path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such scenario file, and not a built-in scenario ({', '.join(builtin_scenarios())})")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as error:
+        raise ConfigError(f"{path}: not valid JSON: {error.msg} at line {error.lineno} column {error.colno}") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ConfigError(f"{path}: cannot read the scenario file: {error}") from None
+    return scenario_from_dict(data, str(path))
+
+
+RANDOM_RANGES = {
+    "breathing.rate_bpm": (8.0, 24.0),
+    "breathing.depth_mm": (3.0, 8.0),
+    "breathing.rate_variability": (0.05, 0.12),
+    "heart.rate_bpm": (50.0, 110.0),
+    "heart.displacement_mm": (0.2, 0.5),
+    "heart.hrv_sdnn_ms": (20.0, 60.0),
+    "yaw_deg": (-45.0, 45.0),
+    "chest_position_m.x": (0.8, 1.2),
+    "chest_position_m.y": (-0.3, 0.3),
+    "chest_position_m.z": (0.95, 1.15),
+}
+"""Uniform ranges of :func:`random_scenarios` (keys relative to ``subject``). Rates, yaw and the lateral
+offset are the issue's ranges; depth, displacement, variability and distance follow dsp-and-sim.md 3.2 [A]."""
+
+
+def random_scenarios(n: int, seed: int, duration_s: float = 75.0) -> list[Scenario]:
+    """``n`` seeded random subjects drawn uniformly from :data:`RANDOM_RANGES`.
+
+    The radar starts at the default arm pose (``Arm.start_position_m``, boresight +x); each scenario gets
+    its own seed derived from ``seed`` so that subjects are independent and reproducible.
+
+    Parameters
+    ----------
+    n
+        Number of scenarios, >= 1.
+    seed
+        Seed of the draw.
+    duration_s
+        [s] length of each scenario.
+    """
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
+    if not duration_s > 0:
+        raise ValueError(f"duration_s must be > 0, got {duration_s}")
+    rng = np.random.default_rng([seed, 0x5CE7])
+
+    def draw(key: str) -> float:
+        low, high = RANDOM_RANGES[key]
+        return float(rng.uniform(low, high))
+
+    scenarios = []
+    for index in range(n):
+        subject = {
+            "chest_position_m": [draw("chest_position_m.x"), draw("chest_position_m.y"), draw("chest_position_m.z")],
+            "yaw_deg": draw("yaw_deg"),
+            "breathing": {
+                "rate_bpm": draw("breathing.rate_bpm"),
+                "depth_mm": draw("breathing.depth_mm"),
+                "rate_variability": draw("breathing.rate_variability"),
+            },
+            "heart": {
+                "rate_bpm": draw("heart.rate_bpm"),
+                "displacement_mm": draw("heart.displacement_mm"),
+                "hrv_sdnn_ms": draw("heart.hrv_sdnn_ms"),
+            },
+        }
+        scenarios.append(
+            Scenario(
+                name=f"random-{seed}-{index}",
+                seed=int(rng.integers(0, 2**31)),
+                duration_s=duration_s,
+                subject=Subject.model_validate(subject),
+            )
+        )
+    return scenarios
+
+
+# --------------------------------------------------------------------------------------------------
+# Radar presets
+
+_PAPER_START_HZ = 57.5e9  # [P]
+_PAPER_SLOPE_HZ_PER_S = 91.5e6 / 1e-6  # [P] 91.5 MHz/us
+_PAPER_SAMPLE_RATE_HZ = 2e6  # [P]
+_PAPER_CHIRP_S = 71.8e-6  # [P]
+_PAPER_FRAME_S = 0.05  # [P]
+_PRESET_SAMPLES = {"paper": 143, "band_consistent": 128}  # [V] fs*Tc = 143.6; 128 keeps the 6 GHz band
+
+
+def radar_preset(name: str) -> RadarConfig:
+    """The chirp configuration of a named preset.
+
+    ``paper`` is dsp-and-sim.md 1.3's ``paper_exact``: the paper's slope, sample rate and chirp time with
+    143 samples (the whole 71.8 us ramp, sweeping 6.54 GHz, to 64.04 GHz). ``band_consistent`` takes 128
+    samples so the sampled sweep (5.86 GHz) stays inside the stated 57.5-63.5 GHz band. Both: 1 Tx, 3 Rx
+    half a wavelength apart (at the sampled sweep's centre), real int16 ADC samples, 32 chirps per frame
+    [A], 20 Hz frames [P], anti-alias cut-off 0.9 fs/2 and IF high-pass at 80 kHz [A].
+
+    Raises
+    ------
+    ConfigError
+        For an unknown preset name.
+    """
+    if name not in _PRESET_SAMPLES:
+        raise ConfigError(f"unknown radar preset '{name}'; expected one of {sorted(_PRESET_SAMPLES)}")
+    samples = _PRESET_SAMPLES[name]
+    center_hz = _PAPER_START_HZ + 0.5 * _PAPER_SLOPE_HZ_PER_S * samples / _PAPER_SAMPLE_RATE_HZ
+    return RadarConfig(
+        header=Header(stamp_ns=0, frame_id="radar"),
+        radar_id="radar0",
+        model=f"sim-{name}",
+        start_frequency_hz=_PAPER_START_HZ,
+        slope_hz_per_s=_PAPER_SLOPE_HZ_PER_S,
+        sample_rate_hz=_PAPER_SAMPLE_RATE_HZ,
+        samples_per_chirp=samples,
+        chirps_per_frame=32,
+        chirp_repetition_s=_PAPER_CHIRP_S,
+        frame_period_s=_PAPER_FRAME_S,
+        adc_start_s=0.0,
+        num_tx=1,
+        num_rx=3,
+        rx_spacing_m=0.5 * SPEED_OF_LIGHT_M_S / center_hz,
+        adc_bits=16,
+        complex_iq=False,
+        sample_dtype="int16",
+        aaf_cutoff_hz=0.9 * _PAPER_SAMPLE_RATE_HZ / 2.0,
+        hpf_cutoff_hz=80e3,
+    )
+
+
+def radar_preset_names() -> list[str]:
+    """Names accepted by :func:`radar_preset`."""
+    return sorted(_PRESET_SAMPLES)

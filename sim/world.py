@@ -1,0 +1,297 @@
+"""The scenario as a deterministic function of time: body pose, chest motion, events, ground truth.
+
+Every random draw is made once in ``World.__init__`` from ``numpy.random.default_rng([seed, stream])``,
+so two processes that build a World from the same scenario get identical answers at any time; the
+radar, camera and arm drivers each evaluate the same World at their own sensor times (architecture
+rule 5).
+
+Body pose: the torso frame (see :mod:`activevital.sim.body`) is turned by ``yaw_deg`` about +z and
+leaned back by ``pitch_deg``; at yaw 0 its anterior axis is -x (facing the robot) and the subject's left
+is -y. The torso is placed so that its chest anchor sits at ``subject.chest_position_m`` at the
+end-expiratory level with no movement. Random body movements are rigid raised-cosine steps
+(dsp-and-sim.md 3.2 [A]): scripted ones from ``subject.movements`` and Poisson ones at
+``random_movements_per_min`` (duration 0.5-2 s, amplitude N(0, 5 mm)); their direction is the anterior
+axis plus a random part of half its size unless given. Postural sway adds three slow sinusoids per axis
+(0.01-0.05 Hz) of ``sway_mm`` rms [A]. The body never rotates, so the chest normal is constant.
+
+Chest motion (dsp-and-sim.md 3.2 [A]): every point of the torso moves along the torso's anterior axis
+(not its local normal) by
+
+    d(t) = breath(t) * g_b(l, z) + heart(t) * displacement_mm * g_h(l, z) + heart(t) * bcg_mm
+
+``g_b = (1 + 0.6 s((-z - 0.05) / 0.25)) (1 - 0.3 (l / a)^2) (0.5 + 0.5 max(frontness, 0))`` (``s`` a
+smoothstep: the abdomen moves 1.6x the upper chest, the sides less; 1 at the sternum at anchor height,
+so ``depth_mm`` is the sternum's peak-to-peak). ``g_h`` is a Gaussian of 4 cm sigma around the left
+precordium at ``l`` = +5 cm, ``z`` = -5 cm; ``bcg_mm`` moves the whole body. Waveforms and their event
+times: :mod:`activevital.sim.waveforms`.
+
+Chest point and keypoints: ``chest_point_m`` is the point of the torso surface that the paper's anchor
+[P] (``y_ref = 0.75 y_sc + 0.25 y_hc``, ``x_ref = x_sc + 0.1 |x_ls - x_rs|``, ``sc``/``hc`` the shoulder
+and hip midpoints) hits in an ideal frontal view: in the torso frame the shoulder and hip keypoints of
+:meth:`keypoints_3d` lie in the coronal plane through the chest point, the chest point is 0.1 shoulder
+widths to the subject's left of the shoulder midpoint (image right in a frontal view) at 0.75 of the way
+from the hip midpoint's height to the shoulder midpoint's, on the front surface. A camera whose image
+plane is parallel to that plane therefore projects the keypoints so that the paper's anchor pixel is the
+projection of ``chest_point_m``, and its depth pixel sees that surface point. ``chest_normal`` is the
+torso surface's outward unit normal there. Keypoints follow the rigid body motion (movements and sway)
+but not breathing; the chest point follows everything.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .body import SurfaceSamples, Torso
+from .geometry import Pose, angle_deg, rot_y, rot_z
+from .scenario import Movement, Scenario
+from .waveforms import BreathingWaveform, HeartWaveform
+
+_HEART_CENTER_LZ_M = (0.05, -0.05)
+_HEART_SIGMA_M = 0.04
+_ABDOMEN_GAIN = 0.6
+_RANDOM_MOVE_SIGMA_MM = 5.0
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Exact ground truth at one instant for one radar pose.
+
+    Attributes
+    ----------
+    br_bpm, hr_bpm
+        [breaths/min], [bpm] 60 / the current breath and beat interval.
+    chest_point_m
+        (3,) [m] chest anchor on the body surface, base frame.
+    chest_normal
+        (3,) [-] outward unit chest normal, base frame.
+    range_m
+        [m] radar to chest point distance.
+    incidence_deg
+        [deg] angle between the boresight and the reversed chest normal.
+    off_axis_deg
+        [deg] angle between the boresight and the line from the radar to the chest point.
+    body_moving
+        [-] a body movement is in progress.
+    """
+
+    br_bpm: float
+    hr_bpm: float
+    chest_point_m: np.ndarray
+    chest_normal: np.ndarray
+    range_m: float
+    incidence_deg: float
+    off_axis_deg: float
+    body_moving: bool
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+class MovingSurface:
+    """A set of torso samples bound to a World: base-frame positions at any time, cheaply.
+
+    Obtain one from :meth:`World.surface`. Normals and tangents are constant (the body does not rotate).
+    """
+
+    def __init__(self, world: World, samples: SurfaceSamples) -> None:
+        self.world = world
+        self.samples = samples
+        rotation = world.body_rotation
+        self.rest_positions_m = samples.points_m @ rotation.T + world.torso_origin_m
+        self.normals = samples.normals @ rotation.T
+        self.tangent_s = samples.tangent_s @ rotation.T
+        self.tangent_z = samples.tangent_z @ rotation.T
+        self.breath_gain, self.heart_gain = world.motion_gains(samples)
+
+    def displacement_m(self, t_s: float) -> np.ndarray:
+        """(F,) [m] displacement of every sample along the anterior axis at ``t_s``."""
+        breath_mm, heart, bcg_mm, cardiac_mm = self.world._motion_scalars(t_s)
+        return 1e-3 * (breath_mm * self.breath_gain + (heart * cardiac_mm) * self.heart_gain + heart * bcg_mm)
+
+    def positions_m(self, t_s: float) -> np.ndarray:
+        """(F, 3) [m] sample positions in the base frame at ``t_s``."""
+        d = self.displacement_m(t_s)
+        return self.rest_positions_m + d[:, None] * self.world.anterior_axis + self.world.body_offset_m(t_s)
+
+
+class World:
+    """The scenario evaluated as a function of time (see the module docstring for the model).
+
+    Parameters
+    ----------
+    scenario
+        The validated scenario.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        subject = scenario.subject
+        seed = scenario.seed
+        duration = scenario.duration_s
+        self.breathing = BreathingWaveform(subject.breathing, np.random.default_rng([seed, 1]), duration)
+        self.heart = HeartWaveform(subject.heart, self.breathing, np.random.default_rng([seed, 2]), duration)
+        self.torso = Torso(
+            subject.torso_half_width_m, subject.torso_half_depth_m, subject.shoulder_width_m, subject.shoulder_to_hip_m
+        )
+        self.body_rotation = rot_z(math.pi + math.radians(subject.yaw_deg)) @ rot_y(-math.radians(subject.pitch_deg))
+        self.anterior_axis = self.body_rotation[:, 0].copy()
+        self.torso_origin_m = np.asarray(subject.chest_position_m, float) - self.body_rotation @ self.torso.anchor_m
+        self._normal = self.body_rotation @ self.torso.anchor_normal
+        self._keypoints_rest = self.torso.keypoints_m() @ self.body_rotation.T + self.torso_origin_m
+        anchor_samples = SurfaceSamples(
+            points_m=self.torso.anchor_m[None, :],
+            normals=self.torso.anchor_normal[None, :],
+            tangent_s=np.zeros((1, 3)),
+            tangent_z=np.zeros((1, 3)),
+            size_s_m=np.zeros(1),
+            size_z_m=np.zeros(1),
+            lateral_m=self.torso.anchor_m[1:2].copy(),
+            height_m=np.zeros(1),
+            frontness=np.array([self.torso.anchor_m[0] / self.torso.b0]),
+        )
+        self._anchor_breath_gain, self._anchor_heart_gain = self.motion_gains(anchor_samples)
+        self._setup_movements(np.random.default_rng([seed, 3]))
+        self._setup_sway(np.random.default_rng([seed, 4]))
+        in_range = (self.breathing.peaks_s >= 0.0) & (self.breathing.peaks_s <= duration)
+        self.breath_peak_times_s = self.breathing.peaks_s[in_range]
+        in_range = (self.heart.beats_s >= 0.0) & (self.heart.beats_s <= duration)
+        self.beat_times_s = self.heart.beats_s[in_range]
+
+    # ----------------------------------------------------------------------------------------------
+    # Set-up
+
+    def _setup_movements(self, rng: np.random.Generator) -> None:
+        subject = self.scenario.subject
+        moves = list(subject.movements)
+        rate_per_s = subject.random_movements_per_min / 60.0
+        if rate_per_s > 0:
+            count = int(rng.poisson(rate_per_s * self.scenario.duration_s))
+            for start in np.sort(rng.uniform(0.0, self.scenario.duration_s, count)):
+                moves.append(
+                    Movement(
+                        start_s=float(start),
+                        duration_s=float(rng.uniform(0.5, 2.0)),
+                        amplitude_mm=float(np.clip(rng.normal(0.0, _RANDOM_MOVE_SIGMA_MM), -100, 100)),
+                    )
+                )
+        starts, durations, steps = [], [], []
+        for move in moves:
+            if move.direction is not None:
+                direction = np.asarray(move.direction, float)
+                if not np.linalg.norm(direction) > 0:
+                    raise ValueError("a movement direction must not be the zero vector")
+            else:
+                direction = self.anterior_axis + 0.5 * rng.standard_normal(3)
+            direction = direction / np.linalg.norm(direction)
+            starts.append(move.start_s)
+            durations.append(move.duration_s)
+            steps.append(1e-3 * move.amplitude_mm * direction)
+        self._move_start_s = np.asarray(starts, float)
+        self._move_duration_s = np.asarray(durations, float)
+        self._move_step_m = np.asarray(steps, float).reshape(-1, 3)
+
+    def _setup_sway(self, rng: np.random.Generator) -> None:
+        sway_m = 1e-3 * self.scenario.subject.sway_mm
+        self._sway_freq_hz = rng.uniform(0.01, 0.05, (3, 3))
+        self._sway_phase = rng.uniform(0.0, 2.0 * np.pi, (3, 3))
+        self._sway_amp_m = sway_m / math.sqrt(1.5)  # three sinusoids of rms A / sqrt(2) each
+
+    def motion_gains(self, samples: SurfaceSamples) -> tuple[np.ndarray, np.ndarray]:
+        """(breath gain, heart gain), each (F,): displacement per mm of sternal breath depth and of
+        precordial heart motion, along the anterior axis (module docstring)."""
+        a = self.torso.a
+        lat, z = samples.lateral_m, samples.height_m
+        breath = (
+            (1.0 + _ABDOMEN_GAIN * _smoothstep((-z - 0.05) / 0.25))
+            * (1.0 - 0.3 * (lat / a) ** 2)
+            * (0.5 + 0.5 * np.maximum(samples.frontness, 0.0))
+        )
+        hl, hz = _HEART_CENTER_LZ_M
+        heart = np.exp(-0.5 * ((lat - hl) ** 2 + (z - hz) ** 2) / _HEART_SIGMA_M**2)
+        return breath, heart
+
+    def surface(self, samples: SurfaceSamples) -> MovingSurface:
+        """Bind torso samples to this world (precomputes their rest pose and motion gains)."""
+        return MovingSurface(self, samples)
+
+    # ----------------------------------------------------------------------------------------------
+    # Time functions
+
+    def _motion_scalars(self, t_s: float) -> tuple[float, float, float, float]:
+        heart = self.scenario.subject.heart
+        return (
+            float(self.breathing.displacement_mm(t_s)),
+            float(self.heart.displacement(t_s)),
+            heart.bcg_mm,
+            heart.displacement_mm,
+        )
+
+    def body_offset_m(self, t_s: float) -> np.ndarray:
+        """(3,) [m] rigid displacement of the whole body (movements and sway) at ``t_s``."""
+        offset = np.zeros(3)
+        if len(self._move_start_s):
+            x = np.clip((t_s - self._move_start_s) / self._move_duration_s, 0.0, 1.0)
+            offset += (0.5 * (1.0 - np.cos(np.pi * x))) @ self._move_step_m
+        sway = np.sin(2.0 * np.pi * self._sway_freq_hz * t_s + self._sway_phase).sum(axis=1)
+        return offset + self._sway_amp_m * sway
+
+    def body_moving(self, t_s: float) -> bool:
+        """True while a body movement is in progress."""
+        inside = (t_s >= self._move_start_s) & (t_s <= self._move_start_s + self._move_duration_s)
+        return bool(inside.any())
+
+    def instantaneous_rates(self, t_s: float) -> tuple[float, float]:
+        """(br_bpm, hr_bpm): 60 / the breath interval and the beat interval that contain ``t_s``."""
+        k = int(self.breathing.cycle_index(t_s))
+        j = int(self.heart.beat_index(t_s))
+        return 60.0 / float(self.breathing.intervals_s[k]), 60.0 / float(self.heart.intervals_s[j])
+
+    def chest_displacement_m(self, t_s: float) -> float:
+        """[m] displacement of the chest point along the anterior axis at ``t_s``."""
+        breath_mm, heart, bcg_mm, cardiac_mm = self._motion_scalars(t_s)
+        gain_b, gain_h = float(self._anchor_breath_gain[0]), float(self._anchor_heart_gain[0])
+        return 1e-3 * (breath_mm * gain_b + heart * (cardiac_mm * gain_h + bcg_mm))
+
+    def chest_point_m(self, t_s: float) -> np.ndarray:
+        """(3,) [m] the paper's chest anchor on the body surface, base frame (module docstring)."""
+        rest = np.asarray(self.scenario.subject.chest_position_m, float)
+        return rest + self.chest_displacement_m(t_s) * self.anterior_axis + self.body_offset_m(t_s)
+
+    def chest_normal(self, t_s: float) -> np.ndarray:
+        """(3,) [-] outward unit normal of the chest at the anchor, base frame (constant in time)."""
+        return self._normal.copy()
+
+    def keypoints_3d(self, t_s: float) -> np.ndarray:
+        """(17, 3) [m] COCO keypoints of the body in the base frame (rigid body motion only)."""
+        return self._keypoints_rest + self.body_offset_m(t_s)
+
+    def events_between(self, t0_s: float, t1_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(breath peak times, beat times) [s] with ``t0_s < t <= t1_s`` and ``t >= 0``."""
+        peaks = self.breathing.peaks_s
+        beats = self.heart.beats_s
+        peaks = peaks[(peaks > t0_s) & (peaks <= t1_s) & (peaks >= 0.0)]
+        beats = beats[(beats > t0_s) & (beats <= t1_s) & (beats >= 0.0)]
+        return peaks, beats
+
+    def truth(self, t_s: float, radar_pose: Pose) -> Truth:
+        """Exact ground truth at ``t_s`` seen from ``radar_pose``."""
+        br, hr = self.instantaneous_rates(t_s)
+        point = self.chest_point_m(t_s)
+        normal = self.chest_normal(t_s)
+        line = point - radar_pose.position()
+        boresight = radar_pose.boresight()
+        return Truth(
+            br_bpm=br,
+            hr_bpm=hr,
+            chest_point_m=point,
+            chest_normal=normal,
+            range_m=float(np.linalg.norm(line)),
+            incidence_deg=angle_deg(boresight, -normal),
+            off_axis_deg=angle_deg(boresight, line),
+            body_moving=self.body_moving(t_s),
+        )

@@ -1,0 +1,202 @@
+"""Radar physics of the simulator checked against the formulas they implement."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from activevital.common.errors import ConfigError
+from activevital.common.messages import SPEED_OF_LIGHT_M_S
+from activevital.sim.geometry import Pose
+from activevital.sim.radar import RadarSimulator, if_filter_response
+from activevital.sim.scenario import Scenario, load_scenario, radar_preset
+
+QUIET_BODY = {"breathing": {"depth_mm": 0.0}, "heart": {"displacement_mm": 0.0, "bcg_mm": 0.0}, "sway_mm": 0.0}
+NO_ROOM = {"chair": False, "back_wall_x_m": None, "side_wall_y_m": None}
+CLEAN_RADAR = {"snr_db": 80.0, "phase_noise_mrad": 0.0, "leakage_db": -60.0}
+
+
+def make(subject=None, radar=None, clutter=None, seed=3) -> Scenario:
+    return Scenario.model_validate(
+        {"seed": seed, "subject": subject or {}, "radar": radar or {}, "clutter": clutter if clutter is not None else {}}
+    )
+
+
+def range_spectrum(frame: np.ndarray, pad: int = 1) -> np.ndarray:
+    """Mean magnitude over chirps of the Hann-windowed range FFT of receiver 0, (bins,)."""
+    x = frame[0].astype(float)
+    x -= x.mean(axis=1, keepdims=True)
+    return np.abs(np.fft.rfft(x * np.hanning(x.shape[1]), pad * x.shape[1], axis=1)).mean(axis=0)
+
+
+@pytest.mark.parametrize("preset", ["paper", "band_consistent"])
+@pytest.mark.parametrize("distance_m", [0.6, 1.0, 1.4])
+def test_chest_appears_in_the_range_bin_its_distance_predicts(preset, distance_m):
+    # Body at rest (breathing would move the chest by millimetres), no noise, no room.
+    scenario = make({"chest_position_m": [distance_m, 0.0, 1.05], **QUIET_BODY}, {"preset": preset, **CLEAN_RADAR}, NO_ROOM)
+    sim = RadarSimulator(scenario)
+    pose = Pose((0.0, 0.0, 1.05))
+    spectrum = range_spectrum(sim.frame(0, 0.0, pose))
+    spectrum[:4] = 0.0  # leakage
+    expected = distance_m / sim.config.range_bin_m
+    assert abs(int(np.argmax(spectrum)) - expected) <= 1.0
+    # Beat frequency 2 S R / c: the zero-padded peak sits at the distance within a tenth of a bin.
+    fine = range_spectrum(sim.frame(0, 0.0, pose), pad=16)
+    fine[: 4 * 16] = 0.0
+    assert abs(np.argmax(fine) / 16 * sim.config.range_bin_m - distance_m) < 0.1 * sim.config.range_bin_m
+
+
+@pytest.mark.parametrize("preset", ["paper", "band_consistent"])
+def test_phase_follows_displacement_at_the_sampled_sweep_centre(preset):
+    config = radar_preset(preset)
+    steps_mm = np.linspace(0.0, 3.0, 13)
+    phases = []
+    for step in steps_mm:
+        scenario = make({"chest_position_m": [1.0 + 1e-3 * step, 0.0, 1.05], **QUIET_BODY}, {"preset": preset, **CLEAN_RADAR}, NO_ROOM)
+        sim = RadarSimulator(scenario)
+        frame = sim.frame(0, 0.0, Pose((0.0, 0.0, 1.05)))[0].astype(float)
+        frame -= frame.mean(axis=1, keepdims=True)
+        spectrum = np.fft.rfft(frame * np.hanning(frame.shape[1]), axis=1).mean(axis=0)
+        phases.append(np.angle(spectrum[int(round(1.0 / config.range_bin_m))]))
+    slope_rad_per_m = np.polyfit(1e-3 * steps_mm, np.unwrap(phases), 1)[0]
+    expected = 4.0 * math.pi / config.wavelength_m  # lambda at the sampled sweep's centre
+    assert slope_rad_per_m == pytest.approx(expected, rel=0.01)
+
+
+def test_if_filter_response_is_butterworth():
+    config = radar_preset("paper")
+    low_pass_only = config.model_copy(update={"hpf_cutoff_hz": None})
+    assert abs(if_filter_response(low_pass_only, np.array(config.aaf_cutoff_hz))) == pytest.approx(2**-0.5, rel=1e-6)
+    f = 2.0 * config.aaf_cutoff_hz
+    assert abs(if_filter_response(low_pass_only, np.array(f))) == pytest.approx((1 + 2.0**8) ** -0.5, rel=1e-6)
+    high_pass_only = config.model_copy(update={"aaf_cutoff_hz": None})
+    assert abs(if_filter_response(high_pass_only, np.array(config.hpf_cutoff_hz))) == pytest.approx(2**-0.5, rel=1e-6)
+    f = 0.25 * config.hpf_cutoff_hz
+    assert abs(if_filter_response(high_pass_only, np.array(f))) == pytest.approx((1 + 0.25**-4) ** -0.5, rel=1e-6)
+
+
+def test_point_scatterer_follows_the_radar_equation():
+    # Empty room: only the chair; amplitude ~ sqrt(sigma) |H(f_b)| / R^2 (power ~ 1 / R^4).
+    scenario = make({"present": False}, CLEAN_RADAR, {"back_wall_x_m": None, "side_wall_y_m": None})
+    sim = RadarSimulator(scenario)
+    chair = np.array([1.0 + 0.35, 0.0, 1.05])
+    normalised = []
+    for distance in (0.5, 0.8, 1.2):
+        spectrum = range_spectrum(sim.frame(0, 0.0, Pose.looking_at(chair - [distance, 0.0, 0.0], chair)), pad=16)
+        beat = 2.0 * config_slope(sim) * distance / SPEED_OF_LIGHT_M_S
+        normalised.append(spectrum.max() * distance**2 / abs(if_filter_response(sim.config, np.array(beat))))
+    assert np.ptp(normalised) / np.mean(normalised) < 0.01
+
+
+def config_slope(sim: RadarSimulator) -> float:
+    return sim.config.slope_hz_per_s
+
+
+def test_beam_pattern_is_gaussian_with_the_set_beamwidth():
+    scenario = make(QUIET_BODY, CLEAN_RADAR, NO_ROOM)
+    sim = RadarSimulator(scenario)
+    chest = np.asarray(scenario.subject.chest_position_m)
+    aimed = Pose.looking_at(chest + sim.world.chest_normal(0.0), chest)
+    peak = range_spectrum(sim.frame(0, 0.0, aimed), pad=8).max()
+    for off_deg in (20.0, 40.0):
+        turned = Pose(aimed.position_m, aimed.yaw_rad + math.radians(off_deg), aimed.pitch_rad)
+        ratio = range_spectrum(sim.frame(0, 0.0, turned), pad=8).max() / peak
+        # Two-way amplitude = one-way power pattern exp(-4 ln2 (psi / HPBW)^2).
+        assert ratio == pytest.approx(math.exp(-4.0 * math.log(2.0) * (off_deg / 80.0) ** 2), rel=0.03)
+
+
+def test_chest_bin_snr_matches_snr_db_at_the_reference_geometry():
+    scenario = make(QUIET_BODY, {"snr_db": 20.0, "phase_noise_mrad": 0.0})
+    sim = RadarSimulator(scenario)
+    chest = np.asarray(scenario.subject.chest_position_m)
+    pose = Pose.looking_at(chest + sim.world.chest_normal(0.0), chest)
+    spectra = []
+    for index in range(12):
+        x = sim.frame(index, 0.0, pose).astype(float)
+        x -= x.mean(axis=2, keepdims=True)
+        spectra.append(np.fft.rfft(x * np.hanning(x.shape[2]), axis=2).reshape(-1, x.shape[2] // 2 + 1))
+    spectra = np.concatenate(spectra)[::3]  # receiver 0 of every chirp
+    bin_ = int(np.argmax(np.abs(spectra[:, 30:60]).mean(axis=0))) + 30
+    signal = np.abs(spectra[:, bin_].mean()) ** 2
+    noise = np.var(spectra[:, bin_])
+    assert 10.0 * math.log10(signal / noise) == pytest.approx(20.0, abs=1.0)
+
+
+def test_receivers_see_the_angle_of_arrival_at_half_wavelength_spacing():
+    scenario = make(QUIET_BODY, CLEAN_RADAR, NO_ROOM)
+    sim = RadarSimulator(scenario)
+    chest = np.asarray(scenario.subject.chest_position_m)
+    aimed = Pose.looking_at(chest + sim.world.chest_normal(0.0), chest)
+    off = math.radians(20.0)
+    pose = Pose(aimed.position_m, aimed.yaw_rad - off, aimed.pitch_rad)  # chest now 20 deg to the left
+    x = sim.frame(0, 0.0, pose).astype(float)
+    x -= x.mean(axis=2, keepdims=True)
+    spectra = np.fft.rfft(x * np.hanning(x.shape[2]), axis=2).mean(axis=1)
+    bin_ = int(round(1.0 / sim.config.range_bin_m))
+    step = np.angle(spectra[1, bin_] * np.conj(spectra[0, bin_]))
+    # Receiver r sits r*d to the left: path shorter by r d sin(theta), phase -2 pi d sin(theta) / lambda.
+    expected = -2.0 * math.pi * sim.config.rx_spacing_m * math.sin(off) / sim.config.wavelength_m
+    assert step == pytest.approx(expected, abs=0.05)
+
+
+def test_samples_are_int16_and_clip_at_the_rails():
+    scenario = make({"chest_position_m": [0.25, 0.0, 1.05]})
+    sim = RadarSimulator(scenario)
+    frame = sim.frame(0, 0.0, Pose((0.0, 0.0, 1.05)))
+    assert frame.dtype == np.int16 and frame.shape == (3, 32, 143)
+    assert frame.max() == 32767 or frame.min() == -32768
+
+
+def test_frames_are_a_pure_function_of_index_time_and_pose():
+    scenario = load_scenario("aligned")
+    a = RadarSimulator(scenario).frame(7, 0.35, Pose((0.0, 0.0, 1.05)))
+    b = RadarSimulator(scenario).frame(7, 0.35, Pose((0.0, 0.0, 1.05)))
+    c = RadarSimulator(scenario).frame(8, 0.35, Pose((0.0, 0.0, 1.05)))
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+@pytest.mark.parametrize("yaw_deg", [-30.0, 30.0])
+def test_rotated_subject_loses_heart_power_in_the_chest_bin_as_the_facet_model_predicts(yaw_deg):
+    # Heart only (no breathing, constant HR): the chest-bin phase is the heart's apparent displacement.
+    # Linearised facet model: phi(t) = (4 pi / lambda) Re(sum_i w_i dR_i(t) / sum_i w_i), w_i the facet's
+    # complex contribution to the bin, dR_i = (anterior . line_i) * g_h,i * heart displacement.
+    heart = {"rate_bpm": 72.0, "displacement_mm": 0.4, "hrv_sdnn_ms": 0.0, "bcg_mm": 0.0}
+    measured, predicted = {}, {}
+    for yaw in (0.0, yaw_deg):
+        scenario = make(
+            {"yaw_deg": yaw, "breathing": {"depth_mm": 0.0}, "heart": heart, "sway_mm": 0.0},
+            CLEAN_RADAR,
+            NO_ROOM,
+        )
+        sim = RadarSimulator(scenario)
+        chest = np.asarray(scenario.subject.chest_position_m)
+        pose = Pose.looking_at(np.array([0.0, 0.0, 1.05]), chest)
+        frames = np.stack([sim.frame(i, 0.05 * i, pose)[0, 0] for i in range(60)]).astype(float)
+        frames -= frames.mean(axis=1, keepdims=True)
+        window = np.hanning(frames.shape[1])
+        spectra = np.fft.rfft(frames * window, axis=1)
+        bin_ = int(np.argmax(np.abs(spectra).mean(axis=0)[5:])) + 5
+        phase = np.unwrap(np.angle(spectra[:, bin_]))
+        measured[yaw] = np.var(phase)
+        scat = sim.scatterers(0.0, pose)
+        body = scat.is_body
+        # Hann-windowed DFT response of each facet's tone at the chosen bin.
+        n = np.arange(frames.shape[1])
+        omega = 2.0 * math.pi * scat.beat_frequency_hz[body] / sim.config.sample_rate_hz
+        tone = np.exp(1j * np.outer(omega, n)) @ (window * np.exp(-2j * math.pi * bin_ * n / frames.shape[1]))
+        w = scat.amplitude[body] * tone
+        gain = np.real(np.sum(w * scat.anterior_projection[body] * scat.heart_gain[body]) / np.sum(w))
+        heart_series = sim.world.heart.displacement(0.05 * np.arange(60)) * heart["displacement_mm"] * 1e-3
+        predicted[yaw] = np.var(4.0 * math.pi / sim.config.wavelength_m * gain * heart_series)
+    ratio_db = 10.0 * math.log10(measured[yaw_deg] / measured[0.0])
+    print(ratio_db, 10.0 * math.log10(predicted[yaw_deg] / predicted[0.0]))
+    assert ratio_db == pytest.approx(10.0 * math.log10(predicted[yaw_deg] / predicted[0.0]), abs=1.5)
+    # More than the cos^2 projection of the paper's d cos(theta): the specular point leaves the precordium.
+    assert ratio_db < 20.0 * math.log10(math.cos(math.radians(30.0))) - 6.0
+
+
+def test_complex_configuration_is_refused():
+    with pytest.raises(ConfigError):
+        RadarSimulator(load_scenario("aligned"), config=radar_preset("paper").model_copy(update={"complex_iq": True}))
