@@ -110,7 +110,9 @@ def _cmd_vision(a: argparse.Namespace) -> int:
 def _cmd_controller(a: argparse.Namespace) -> int:
     from activevital.services.controller.service import ControllerServiceSettings, main
 
-    values = {"control": {"paradigm": a.paradigm, "orientation": a.orientation, "d_ref_m": a.d_ref}}
+    values = {
+        "control": {"paradigm": a.paradigm, "orientation": a.orientation, "d_ref_m": a.d_ref, "anchor_max_age_s": a.anchor_max_age}
+    }
     return main(_settings(ControllerServiceSettings, "controller", a, values))
 
 
@@ -297,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--paradigm", choices=["static", "proximity", "active"])
     p.add_argument("--orientation", choices=["normal", "translation"])
     p.add_argument("--d-ref", type=float, help="standoff distance D_ref [m]")
+    p.add_argument("--anchor-max-age", type=float, help="an anchor older than this [s, sensor time] stops motion")
 
     p = add("arm", _cmd_arm, "an arm driver: the simulated arm or a ROS 2 bridge")
     p.add_argument("--driver", choices=["sim", "ros2"], default="sim")

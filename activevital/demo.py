@@ -32,6 +32,7 @@ from activevital.common.messages import ControllerStatus, SimTruth, VitalsEstima
 
 ROBOT_ID = "demo"
 STOP_GRACE_S = 5.0
+ANCHOR_MAX_AGE_S = 0.5
 
 
 @dataclass

@@ -11,14 +11,14 @@ import os
 for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_name] = "1"  # before numpy is imported: one core, as the target is stated
 
-import argparse
-import json
-import time
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
 
-import numpy as np
+import numpy as np  # noqa: E402
 
-from activevital.common.messages import SPEED_OF_LIGHT_M_S, Header, RadarConfig, RadarFrame
-from activevital.services.vitals.pipeline import VitalsPipeline, VitalsSettings
+from activevital.common.messages import SPEED_OF_LIGHT_M_S, Header, RadarConfig, RadarFrame  # noqa: E402
+from activevital.services.vitals.pipeline import VitalsPipeline, VitalsSettings  # noqa: E402
 
 
 def synthetic_frames(seconds: float, chirps: int, samples: int) -> tuple[RadarConfig, list[RadarFrame]]:
@@ -35,7 +35,7 @@ def synthetic_frames(seconds: float, chirps: int, samples: int) -> tuple[RadarCo
         num_rx=3,
     )
     rng = np.random.default_rng(0)
-    count = int(round(seconds / config.frame_period_s))
+    count = round(seconds / config.frame_period_s)
     t = np.arange(count) * config.frame_period_s
     chest = 1.0 - 2.5e-3 * np.cos(2 * np.pi * 0.25 * t) - 0.15e-3 * np.cos(2 * np.pi * 1.2 * t)
     t_fast = np.arange(samples) / config.sample_rate_hz
@@ -48,7 +48,7 @@ def synthetic_frames(seconds: float, chirps: int, samples: int) -> tuple[RadarCo
         cube = 2000 * np.cos(phase[i][None, None, :] + rx) + 300 * rng.standard_normal((3, chirps, samples))
         frames.append(
             RadarFrame(
-                header=Header(stamp_ns=int(round(t[i] * 1e9)), seq=i),
+                header=Header(stamp_ns=round(t[i] * 1e9), seq=i),
                 config_id=config_id,
                 frame_index=i,
                 adc=np.round(cube).astype(np.int16),

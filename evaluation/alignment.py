@@ -13,7 +13,8 @@ from seeded random starts and measures, from the simulator's exact truth (``Worl
 Starts [A] (the issue's ranges): the arm at the scenario's default start (0, 0, 1.05) m looking along
 +x; the chest at x = 1.0 +- 0.1 m, laterally up to +-0.3 m, vertically up to +-0.2 m; the subject
 turned up to +-40 degrees. The controller gets the simulated camera's calibration (its 6 cm offset)
-and the arm's limits from the scenario, so it plans the moves the arm can make. Each start runs until
+and the arm's limits from the scenario, so it plans the moves the arm can make; the camera's field of
+view is widened to :data:`CAMERA_HFOV_DEG` so that the torso keypoints stay in the image at D_ref. Each start runs until
 it has held for ``hold_s`` or ``max_s`` has passed.
 
 The loop per camera frame: render at the arm's pose, ViTPose-free keypoints from the simulator, the
@@ -45,6 +46,13 @@ LATERAL_RANGE_M = 0.3
 VERTICAL_RANGE_M = 0.2
 DEPTH_RANGE_M = 0.1
 YAW_RANGE_DEG = 40.0
+CAMERA_SIZE_PX = (640, 480)
+"""[px] colour image size [A]: at 320 x 240 the 5 px dead-band floor is 2.4 cm at D_ref and 2 px of
+keypoint noise is 1 cm; 640 x 480 (a RealSense's usual colour mode) halves both."""
+CAMERA_HFOV_DEG = 87.0
+"""[deg] A wide colour field of view (a D435's depth FOV) [A]: with the default 69 degrees at 320 x 240
+the hips fall below the image once the radar is centred on the chest at D_ref = 0.8 m (the camera rides
+6 cm above the radar), every anchor is then invalid and the controller stays lost."""
 TARGETS = {
     "p95_time_to_hold_s": 3.0,
     "lateral_m": 0.01,
@@ -75,6 +83,7 @@ def random_starts(n_starts: int, seed: int) -> list[Scenario]:
                     "seed": int(rng.integers(0, 2**31)),
                     "duration_s": 30.0,
                     "subject": {"chest_position_m": chest, "yaw_deg": yaw},
+                    "camera": {"hfov_deg": CAMERA_HFOV_DEG, "width": CAMERA_SIZE_PX[0], "height": CAMERA_SIZE_PX[1]},
                 }
             )
         )

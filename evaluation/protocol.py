@@ -26,11 +26,18 @@ __all__ = [
 _NS = 1e9
 
 
-def error_stats(errors: Sequence[float] | np.ndarray, prefix: str, unit: str) -> dict[str, float | int | None]:
+def error_stats(
+    errors: Sequence[float] | np.ndarray, prefix: str, unit: str
+) -> dict[str, float | int | None]:
     """MAE, RMSE, P95 of absolute error and bias of signed ``errors``; keys ``{prefix}_mae_{unit}`` etc."""
     e = np.asarray(errors, dtype=np.float64)
     if e.size == 0:
-        return {f"{prefix}_mae_{unit}": None, f"{prefix}_rmse_{unit}": None, f"{prefix}_p95_{unit}": None, f"{prefix}_bias_{unit}": None}
+        return {
+            f"{prefix}_mae_{unit}": None,
+            f"{prefix}_rmse_{unit}": None,
+            f"{prefix}_p95_{unit}": None,
+            f"{prefix}_bias_{unit}": None,
+        }
     return {
         f"{prefix}_mae_{unit}": float(np.mean(np.abs(e))),
         f"{prefix}_rmse_{unit}": float(np.sqrt(np.mean(e * e))),
@@ -96,7 +103,9 @@ def reference_hr_bpm(beat_times_s: np.ndarray, start_s: float, end_s: float) -> 
     return float(np.mean(60.0 / ibi)) if ibi.size else None
 
 
-def _truth_series(truths: Sequence[SimTruth]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _truth_series(
+    truths: Sequence[SimTruth],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     ordered = sorted(truths, key=lambda m: m.header.stamp_ns)
     stamps = np.array([m.header.stamp_ns / _NS for m in ordered])
     hr = np.array([m.hr_bpm for m in ordered])
@@ -189,7 +198,9 @@ def estimates_only(estimates: Sequence[VitalsEstimate]) -> dict[str, float | int
     hr = np.array([e.hr_bpm for e in estimates if e.hr_valid and e.hr_bpm is not None], dtype=np.float64)
     br = np.array([e.br_bpm for e in estimates if e.br_valid and e.br_bpm is not None], dtype=np.float64)
     ranges = np.array([e.range_m for e in estimates], dtype=np.float64)
-    intervals = np.array([bi for e in estimates if e.br_valid for bi in e.breath_intervals_s], dtype=np.float64)
+    intervals = np.array(
+        [bi for e in estimates if e.br_valid for bi in e.breath_intervals_s], dtype=np.float64
+    )
 
     def stat(values: np.ndarray, fn) -> float | None:
         return float(fn(values)) if values.size else None

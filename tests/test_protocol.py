@@ -30,13 +30,13 @@ def truth_stream(duration_s: float = 50.0) -> list[SimTruth]:
         now = k / 10
         messages.append(
             SimTruth(
-                header=Header(stamp_ns=int(round(now * NS))),
+                header=Header(stamp_ns=round(now * NS)),
                 scenario="unit",
                 seed=0,
                 br_bpm=15.0,
                 hr_bpm=75.0,
-                breath_peak_times_ns=[int(round(b * NS)) for b in breaths if previous < b <= now],
-                beat_times_ns=[int(round(b * NS)) for b in beats if previous < b <= now],
+                breath_peak_times_ns=[round(b * NS) for b in breaths if previous < b <= now],
+                beat_times_ns=[round(b * NS) for b in beats if previous < b <= now],
                 chest_point_m=(1.0, 0.0, 0.0),
                 chest_normal=(-1.0, 0.0, 0.0),
                 radar_position_m=(0.0, 0.0, 0.0),
@@ -48,8 +48,10 @@ def truth_stream(duration_s: float = 50.0) -> list[SimTruth]:
     return messages
 
 
-def estimate(start_s: float, hr: float | None, br: float | None, peaks_s: list[float], valid: bool = True) -> VitalsEstimate:
-    peaks_ns = [int(round(p * NS)) for p in peaks_s]
+def estimate(
+    start_s: float, hr: float | None, br: float | None, peaks_s: list[float], valid: bool = True
+) -> VitalsEstimate:
+    peaks_ns = [round(p * NS) for p in peaks_s]
     return VitalsEstimate(
         header=Header(stamp_ns=int((start_s + 20) * NS)),
         algorithm="activevital",
@@ -110,12 +112,18 @@ def test_empty_metrics_are_none_not_nan() -> None:
 
 
 def test_estimates_only_and_reference() -> None:
-    estimates = [estimate(0.0, 70.0, 14.0, [1.0, 5.0]), estimate(2.0, 72.0, 16.0, [5.0, 9.0]), estimate(4.0, 1.0, 1.0, [], valid=False)]
+    estimates = [
+        estimate(0.0, 70.0, 14.0, [1.0, 5.0]),
+        estimate(2.0, 72.0, 16.0, [5.0, 9.0]),
+        estimate(4.0, 1.0, 1.0, [], valid=False),
+    ]
     summary = estimates_only(estimates)
     assert summary["hr_median_bpm"] == pytest.approx(71.0) and summary["br_mean_bpm"] == pytest.approx(15.0)
     assert summary["hr_windows"] == 2 and summary["windows"] == 3 and summary["range_m"] == pytest.approx(1.0)
     times = np.arange(0.0, 30.0, 1.0)
     result = evaluate_against_reference(estimates, times, np.full(times.size, 71.0), "hr")
-    assert result["hr_mae_bpm"] == pytest.approx(1.0) and result["hr_windows"] == 2 and result["hr_invalid"] == 1
+    assert (
+        result["hr_mae_bpm"] == pytest.approx(1.0) and result["hr_windows"] == 2 and result["hr_invalid"] == 1
+    )
     with pytest.raises(ValueError):
         evaluate_against_reference(estimates, times, times[:-1], "hr")

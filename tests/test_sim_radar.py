@@ -191,7 +191,6 @@ def test_rotated_subject_loses_heart_power_in_the_chest_bin_as_the_facet_model_p
         heart_series = sim.world.heart.displacement(0.05 * np.arange(60)) * heart["displacement_mm"] * 1e-3
         predicted[yaw] = np.var(4.0 * math.pi / sim.config.wavelength_m * gain * heart_series)
     ratio_db = 10.0 * math.log10(measured[yaw_deg] / measured[0.0])
-    print(ratio_db, 10.0 * math.log10(predicted[yaw_deg] / predicted[0.0]))
     assert ratio_db == pytest.approx(10.0 * math.log10(predicted[yaw_deg] / predicted[0.0]), abs=1.5)
     # More than the cos^2 projection of the paper's d cos(theta): the specular point leaves the precordium.
     assert ratio_db < 20.0 * math.log10(math.cos(math.radians(30.0))) - 6.0

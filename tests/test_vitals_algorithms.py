@@ -56,7 +56,9 @@ def test_activevital_is_precise_and_repairs_an_unwrap_slip() -> None:
 
 def test_harmonic_aware_pick_skips_a_respiration_harmonic() -> None:
     freqs = np.linspace(0, 3, 3001)
-    spectrum = np.exp(-((freqs - 1.25) ** 2) / (2 * 0.02**2)) + 0.6 * np.exp(-((freqs - 1.1) ** 2) / (2 * 0.02**2))
+    spectrum = np.exp(-((freqs - 1.25) ** 2) / (2 * 0.02**2)) + 0.6 * np.exp(
+        -((freqs - 1.1) ** 2) / (2 * 0.02**2)
+    )
     # 1.25 Hz = 5 x 0.25 Hz: a respiration harmonic; the heart is the 1.1 Hz line
     assert freqs[choose_heart_peak(freqs, spectrum, (0.8, 2.0), 0.25)] == pytest.approx(1.1)
     assert freqs[choose_heart_peak(freqs, spectrum, (0.8, 2.0), None)] == pytest.approx(1.25)
@@ -69,7 +71,11 @@ def test_second_derivative_of_a_parabola_and_a_sinusoid() -> None:
     w = 2 * np.pi * 1.2 / FS
     gain = (2 * np.cos(3 * w) + 4 * np.cos(2 * w) - 2 * np.cos(w) - 4) / 16 * FS**2
     assert gain == pytest.approx(-((2 * np.pi * 1.2) ** 2), rel=0.1)
-    np.testing.assert_allclose(second_derivative(np.cos(2 * np.pi * 1.2 * t), FS), gain * np.cos(2 * np.pi * 1.2 * t[3:-3]), atol=1e-9)
+    np.testing.assert_allclose(
+        second_derivative(np.cos(2 * np.pi * 1.2 * t), FS),
+        gain * np.cos(2 * np.pi * 1.2 * t[3:-3]),
+        atol=1e-9,
+    )
 
 
 def test_ti_impulse_removal_takes_out_an_isolated_spike_only() -> None:

@@ -54,15 +54,17 @@ def synth_cube(
     Returns the cube and the frame stamps [ns].
     """
     rng = np.random.default_rng(seed)
-    frames = int(round(duration_s / config.frame_period_s))
+    frames = round(duration_s / config.frame_period_s)
     t = start_s + np.arange(frames) * config.frame_period_s
     n = config.samples_per_chirp
     c = config.chirps_per_frame
     t_fast = np.arange(n) / config.sample_rate_hz
     f0 = config.start_frequency_hz
     s = config.slope_hz_per_s
-    chest = range_m - 0.5 * breath_pp_m * np.cos(2 * np.pi * BREATH_HZ * t) - 0.5 * heart_pp_m * np.cos(
-        2 * np.pi * HEART_HZ * t
+    chest = (
+        range_m
+        - 0.5 * breath_pp_m * np.cos(2 * np.pi * BREATH_HZ * t)
+        - 0.5 * heart_pp_m * np.cos(2 * np.pi * HEART_HZ * t)
     )
     rx_phase = np.array([0.0, 0.9, 1.8])[None, :, None]
     amplitude = 1.0
@@ -144,7 +146,13 @@ def test_all_zero_stream_is_invalid() -> None:
 
 def _anchor(stamp_ns: int, depth_m: float) -> ChestAnchor:
     return ChestAnchor(
-        header=Header(stamp_ns=stamp_ns), valid=True, u_px=320, v_px=240, depth_m=depth_m, image_width=640, image_height=480
+        header=Header(stamp_ns=stamp_ns),
+        valid=True,
+        u_px=320,
+        v_px=240,
+        depth_m=depth_m,
+        image_width=640,
+        image_height=480,
     )
 
 
@@ -158,7 +166,9 @@ def test_estimates_do_not_depend_on_when_anchors_arrive(recording) -> None:
         out = []
         pending = list(anchors)
         for i, frame in enumerate(frames):
-            while pending and pending[0].header.stamp_ns <= frames[max(i - latency_frames, 0)].header.stamp_ns:
+            while (
+                pending and pending[0].header.stamp_ns <= frames[max(i - latency_frames, 0)].header.stamp_ns
+            ):
                 pipeline.push_anchor(pending.pop(0))
             out += pipeline.push_frame(frame)
         results.append([e.model_dump() for e, _ in out])
@@ -181,7 +191,12 @@ def test_arm_motion_marks_the_windows_it_falls_in(recording) -> None:
     config, frames = recording
     pipeline = VitalsPipeline()
     pipeline.set_config(config)
-    moving = ControllerStatus(header=Header(stamp_ns=30_000_000_000), state=ControllerState.ALIGN, paradigm="active", arm_moving=True)
+    moving = ControllerStatus(
+        header=Header(stamp_ns=30_000_000_000),
+        state=ControllerState.ALIGN,
+        paradigm="active",
+        arm_moving=True,
+    )
     pipeline.push_controller_status(moving)
     out = run(pipeline, frames)
     for estimate, _ in out:
@@ -198,7 +213,12 @@ def test_time_jump_resets_and_is_flagged(recording) -> None:
     first = run(pipeline, frames[:500])  # 25 s: windows at 20, 22, 24
     assert len(first) == 3
     later = [
-        RadarFrame(header=Header(stamp_ns=f.header.stamp_ns + 100_000_000_000), config_id=f.config_id, frame_index=f.frame_index, adc=f.adc)
+        RadarFrame(
+            header=Header(stamp_ns=f.header.stamp_ns + 100_000_000_000),
+            config_id=f.config_id,
+            frame_index=f.frame_index,
+            adc=f.adc,
+        )
         for f in frames
     ]
     out = run(pipeline, later)
@@ -223,7 +243,7 @@ def test_short_gap_is_filled_and_flagged(recording) -> None:
 
 
 def test_other_config_frames_are_counted_and_ignored(recording) -> None:
-    config, frames = recording
+    _, frames = recording
     pipeline = VitalsPipeline()
     assert pipeline.push_frame(frames[0]) == []
     assert pipeline.counters["no_config"] == 1
@@ -238,7 +258,9 @@ def test_replay_is_bit_identical(recording) -> None:
     for _ in range(2):
         pipeline = VitalsPipeline()
         pipeline.set_config(config)
-        dumps.append([(e.model_dump(), w.breath_mm.tobytes(), w.heart_mm.tobytes()) for e, w in run(pipeline, frames)])
+        dumps.append(
+            [(e.model_dump(), w.breath_mm.tobytes(), w.heart_mm.tobytes()) for e, w in run(pipeline, frames)]
+        )
     assert dumps[0] == dumps[1]
 
 
@@ -248,7 +270,7 @@ def test_flush_gives_one_window_for_a_short_record() -> None:
     pipeline = VitalsPipeline()
     pipeline.set_config(config)
     assert run(pipeline, frames_of(config, adc, stamps)) == []
-    (estimate, _), = pipeline.flush()
+    ((estimate, _),) = pipeline.flush()
     assert estimate.frames == 300 and estimate.br_valid
     assert abs(estimate.br_bpm - 15.0) < 1.0
     assert pipeline.flush() == []  # once only
@@ -259,3 +281,37 @@ def test_unknown_algorithm_is_refused() -> None:
         VitalsSettings(algorithm="nope")
     with pytest.raises(ValueError):
         VitalsSettings(window_sec=3)  # extra fields are refused
+
+
+INFINEON = "/work/shared/data/bgt60tr13c-breathing/radar.npy"
+
+
+def test_real_infineon_recording_gives_a_plausible_breathing_rate() -> None:
+    """19.8 s of a real BGT60TR13C (uint16 12-bit, 8 chirps x 64 samples, 12.94 Hz): ~14.5 / min at ~0.3 m."""
+    import os
+
+    if not os.path.exists(INFINEON):
+        pytest.skip("the shared Infineon recording is not present")
+    cube = np.load(INFINEON)
+    config = RadarConfig(
+        header=Header(stamp_ns=0),
+        model="BGT60TR13C",
+        start_frequency_hz=58e9,
+        slope_hz_per_s=5.5e9 / 32e-6,  # the 5.5 GHz sweep over the 64 samples at 2 MHz [A]
+        sample_rate_hz=2e6,
+        samples_per_chirp=64,
+        chirps_per_frame=8,
+        chirp_repetition_s=591.1e-6,
+        frame_period_s=0.07726884633302689,
+        num_rx=3,
+        adc_bits=12,
+        sample_dtype="uint16",
+    )
+    stamps = np.round(np.arange(cube.shape[0]) * config.frame_period_s * 1e9).astype(np.int64)
+    pipeline = VitalsPipeline()
+    pipeline.set_config(config)
+    assert run(pipeline, frames_of(config, cube, stamps)) == []  # shorter than the 20 s window
+    ((estimate, _),) = pipeline.flush()
+    assert estimate.br_valid and 13.0 < estimate.br_bpm < 16.0
+    assert 0.25 < estimate.range_m < 0.4
+    assert not {"zeros", "saturated", "stuck_rx"} & set(estimate.flags)

@@ -142,6 +142,12 @@ def _capture_sim(
         delay = (wall_time_ns(clock, t) - _now_ns()) / 1e9
         if delay > 0 and ctx.stop.wait(delay):
             return
+        behind = int((sensor_time_s(clock) - t) / period)
+        if behind >= 1:
+            # A real camera delivers the present, not a backlog: skip the frames we had no time for.
+            k += behind
+            t = k * period
+            ctx.count("frames_skipped", behind)
         if arm_states:
             s = arm_states[-1]
             pose = Pose(tuple(s.position_m), yaw_rad=s.yaw_rad, pitch_rad=s.pitch_rad)

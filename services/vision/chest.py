@@ -275,7 +275,7 @@ def torso_points(
     points_px: np.ndarray,
     info: CameraInfo,
     shrink: float = 0.8,
-    max_points: int = 4000,
+    max_points: int = 1500,
 ) -> np.ndarray:
     """The back-projected valid depth pixels inside the torso quadrilateral (shoulders to hips).
 

@@ -11,6 +11,7 @@ recording emit the same windows, bit for bit. This module imports no transport.
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from typing import Literal
 
@@ -47,15 +48,27 @@ class VitalsSettings(BaseModel):
 
     algorithm: str = Field(default="activevital", description="[enum] one of algorithms.names()")
     window_s: float = Field(default=20.0, gt=0, description="[s] analysis window [P]")
-    hop_s: float = Field(default=2.0, gt=0, description="[s] window update interval; window ends lie on this grid [P]")
-    context_guard_s: float = Field(
-        default=0.5, ge=0, description="[s] context (anchors, status) counts for a window ending at T if stamped <= T - guard"
+    hop_s: float = Field(
+        default=2.0, gt=0, description="[s] window update interval; window ends lie on this grid [P]"
     )
-    rx_combine: Literal["rx1", "mrc"] = Field(default="mrc", description="[enum] first receiver, or MRC of all")
-    chirps: Literal["mean", "first"] = Field(default="mean", description="[enum] average a frame's chirps or take the first")
+    context_guard_s: float = Field(
+        default=0.5,
+        ge=0,
+        description="[s] context (anchors, status) counts for a window ending at T if stamped <= T - guard",
+    )
+    rx_combine: Literal["rx1", "mrc"] = Field(
+        default="mrc", description="[enum] first receiver, or MRC of all"
+    )
+    chirps: Literal["mean", "first"] = Field(
+        default="mean", description="[enum] average a frame's chirps or take the first"
+    )
     centroid_mode: CentroidMode = Field(default="local", description="[enum] HR centroid mode (ours)")
-    circle_fit: bool = Field(default=True, description="[-] remove static in-bin clutter by a circle fit before arg (ours)")
-    harmonic_aware: bool = Field(default=True, description="[-] heart peak that is a respiration harmonic loses (ours)")
+    circle_fit: bool = Field(
+        default=True, description="[-] remove static in-bin clutter by a circle fit before arg (ours)"
+    )
+    harmonic_aware: bool = Field(
+        default=True, description="[-] heart peak that is a respiration harmonic loses (ours)"
+    )
     resp_band_hz: tuple[float, float] = Field(default=(0.1, 0.6), description="[Hz] respiration band")
     heart_band_hz: tuple[float, float] = Field(default=(0.8, 2.0), description="[Hz] cardiac band")
     hampel_half_window: int = Field(default=6, ge=1, description="[samples] Hampel r")
@@ -64,20 +77,44 @@ class VitalsSettings(BaseModel):
     gaussian_sigma_hz: float = Field(default=0.02, ge=0, description="[Hz] spectral Gaussian smoothing")
     gate_near_m: float = Field(default=0.15, ge=0, description="[m] chest gate in front of the camera depth")
     gate_far_m: float = Field(default=0.25, ge=0, description="[m] chest gate behind the camera depth")
-    min_range_m: float = Field(default=0.15, ge=0, description="[m] gate start without a camera depth (skips leakage)")
-    max_range_m: float | None = Field(default=None, gt=0, description="[m] gate end without a camera depth (None: last bin)")
-    anchor_max_age_s: float = Field(default=5.0, gt=0, description="[s] an anchor older than this is not used")
+    min_range_m: float = Field(
+        default=0.15, ge=0, description="[m] gate start without a camera depth (skips leakage)"
+    )
+    max_range_m: float | None = Field(
+        default=None, gt=0, description="[m] gate end without a camera depth (None: last bin)"
+    )
+    anchor_max_age_s: float = Field(
+        default=5.0, gt=0, description="[s] an anchor older than this is not used"
+    )
     bin_check_s: float = Field(default=1.0, gt=0, description="[s] chest-bin re-scoring interval")
     bin_score_s: float = Field(default=2.0, gt=0, description="[s] frames scored at each check")
-    bin_switch_ratio: float = Field(default=2.0, ge=1, description="[-] score ratio a far bin needs to take over")
-    bin_switch_checks: int = Field(default=3, ge=1, description="[-] consecutive checks a far bin needs to take over")
-    neighbour_bins: int = Field(default=2, ge=0, le=8, description="[bins] K of the j* +- K bins given to multi-bin methods")
+    bin_switch_ratio: float = Field(
+        default=2.0, ge=1, description="[-] score ratio a far bin needs to take over"
+    )
+    bin_switch_checks: int = Field(
+        default=3, ge=1, description="[-] consecutive checks a far bin needs to take over"
+    )
+    neighbour_bins: int = Field(
+        default=2, ge=0, le=8, description="[bins] K of the j* +- K bins given to multi-bin methods"
+    )
     hr_min_quality_db: float = Field(default=8.0, description="[dB] heart peak-to-floor needed for hr_valid")
-    br_min_quality_db: float = Field(default=6.0, description="[dB] respiration peak-to-floor needed for br_valid")
-    motion_burst_ratio: float = Field(default=4.0, gt=1, description="[-] block RMS of the phase derivative over its median that means body motion")
-    invalidate_on_motion: bool = Field(default=True, description="[-] body or arm motion makes the window invalid")
-    max_gap_periods: float = Field(default=3.0, ge=1.5, description="[frame periods] larger stamp gaps are time jumps")
-    min_flush_s: float = Field(default=10.0, gt=0, description="[s] frames flush() needs for a whole-record window")
+    br_min_quality_db: float = Field(
+        default=6.0, description="[dB] respiration peak-to-floor needed for br_valid"
+    )
+    motion_burst_ratio: float = Field(
+        default=4.0,
+        gt=1,
+        description="[-] block RMS of the phase derivative over its median that means body motion",
+    )
+    invalidate_on_motion: bool = Field(
+        default=True, description="[-] body or arm motion makes the window invalid"
+    )
+    max_gap_periods: float = Field(
+        default=3.0, ge=1.5, description="[frame periods] larger stamp gaps are time jumps"
+    )
+    min_flush_s: float = Field(
+        default=10.0, gt=0, description="[s] frames flush() needs for a whole-record window"
+    )
 
     @field_validator("algorithm")
     @classmethod
@@ -214,20 +251,24 @@ class VitalsPipeline:
         s = self.settings
         self.config = config
         self._config_id = config_id
-        self._period_ns = int(round(config.frame_period_s * _NS))
+        self._period_ns = round(config.frame_period_s * _NS)
         self._fs = config.frame_rate_hz
         self._wavelength = config.wavelength_m
         self._range_bin_m = config.range_bin_m
         samples = config.samples_per_chirp
         self._num_bins = samples if config.complex_iq else samples // 2 + 1
-        self._adc_shape = (config.num_rx * config.num_tx, config.chirps_per_frame, samples * (2 if config.complex_iq else 1))
+        self._adc_shape = (
+            config.num_rx * config.num_tx,
+            config.chirps_per_frame,
+            samples * (2 if config.complex_iq else 1),
+        )
         self._rails = adc_rails(config.sample_dtype, config.adc_bits)
-        self._window_ns = int(round(s.window_s * _NS))
-        self._hop_ns = int(round(s.hop_s * _NS))
-        self._check_ns = int(round(s.bin_check_s * _NS))
-        self._score_ns = int(round(s.bin_score_s * _NS))
-        self._guard_ns = int(round(s.context_guard_s * _NS))
-        capacity = int(math.ceil(s.window_s / config.frame_period_s)) + 4
+        self._window_ns = round(s.window_s * _NS)
+        self._hop_ns = round(s.hop_s * _NS)
+        self._check_ns = round(s.bin_check_s * _NS)
+        self._score_ns = round(s.bin_score_s * _NS)
+        self._guard_ns = round(s.context_guard_s * _NS)
+        capacity = math.ceil(s.window_s / config.frame_period_s) + 4
         self._ring = _FrameRing(capacity, self._adc_shape[0], self._num_bins)
         self._reset_state(time_jump=False)
 
@@ -287,13 +328,13 @@ class VitalsPipeline:
                 self._reset_state(time_jump=True)
                 self.counters["time_jumps"] += 1
             elif step > 1.5 * self._period_ns:
-                missing = int(round(step / self._period_ns)) - 1
+                missing = round(step / self._period_ns) - 1
                 self.counters["gaps"] += 1
                 self.counters["gap_frames"] += missing
                 previous = ring.last_profile.copy()
                 for k in range(1, missing + 1):
                     fraction = k / (missing + 1)
-                    fill_stamp = self._last_stamp + int(round(fraction * step))
+                    fill_stamp = self._last_stamp + round(fraction * step)
                     results += self._advance(fill_stamp)
                     ring.append(previous + fraction * (profile - previous), fill_stamp, 0, True)
         if self._first_stamp is None:
@@ -317,7 +358,7 @@ class VitalsPipeline:
         if ring is None or self._last_stamp is None or self._windows_since_reset or self._first_stamp is None:
             return []
         end = self._last_stamp + self._period_ns
-        if end - self._first_stamp < int(round(self.settings.min_flush_s * _NS)):
+        if end - self._first_stamp < round(self.settings.min_flush_s * _NS):
             return []
         self._run_checks_until(end)
         result = self._window(max(self._first_stamp, end - self._window_ns), end)
@@ -346,7 +387,9 @@ class VitalsPipeline:
         # keep what a window still open could need: the window, the anchor age and the guard
         if self._last_stamp is None or len(history) < 64:
             return
-        horizon = self._last_stamp - self._window_ns - int(round(self.settings.anchor_max_age_s * _NS)) - self._guard_ns
+        horizon = (
+            self._last_stamp - self._window_ns - round(self.settings.anchor_max_age_s * _NS) - self._guard_ns
+        )
         cut = bisect.bisect_left(history, (horizon, False))
         if cut > 1:
             del history[: cut - 1]
@@ -392,7 +435,7 @@ class VitalsPipeline:
         if index < 0:
             return None
         stamp, depth = self._anchors[index]
-        if cutoff - stamp > int(round(self.settings.anchor_max_age_s * _NS)):
+        if cutoff - stamp > round(self.settings.anchor_max_age_s * _NS):
             return None
         return depth
 
@@ -428,7 +471,9 @@ class VitalsPipeline:
 
         fs = self._fs
         phase = np.unwrap(np.angle(chest))
-        body = bool(np.abs(chest).max() > 0) and body_motion(np.diff(phase), fs, burst_ratio=s.motion_burst_ratio)
+        body = bool(np.abs(chest).max() > 0) and body_motion(
+            np.diff(phase), fs, burst_ratio=s.motion_burst_ratio
+        )
         arm = self._arm_moving(begin_ns, end_ns)
         if body:
             flags.append("motion")
@@ -450,7 +495,10 @@ class VitalsPipeline:
             hr_quality, br_quality = result.hr_quality_db, result.br_quality_db
             relative = stamps - stamps[0]
             samples = np.arange(count, dtype=np.float64)
-            peak_ns = [int(stamps[0] + round(v)) for v in np.interp(result.breath_peak_times_s * fs, samples, relative)]
+            peak_ns = [
+                int(stamps[0] + round(v))
+                for v in np.interp(result.breath_peak_times_s * fs, samples, relative)
+            ]
             breath_mm = result.breath_mm.astype(np.float32)
             heart_mm = result.heart_mm.astype(np.float32)
         hr_ok = hr is not None and hr_quality is not None and hr_quality >= s.hr_min_quality_db
@@ -459,7 +507,7 @@ class VitalsPipeline:
             flags.append("low_quality")
         hr_valid = trusted and hr_ok
         br_valid = trusted and br_ok
-        intervals = [float(b - a) / _NS for a, b in zip(peak_ns[:-1], peak_ns[1:], strict=True)]
+        intervals = [float(b - a) / _NS for a, b in itertools.pairwise(peak_ns)]
 
         self._seq += 1
         self._windows_since_reset += 1
@@ -503,4 +551,3 @@ def _grid_at_or_after(stamp_ns: int, step_ns: int) -> int:
 
 def _finite_or_none(value: float | None) -> float | None:
     return value if value is not None and math.isfinite(value) else None
-

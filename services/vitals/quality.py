@@ -96,7 +96,7 @@ def body_motion(
     """
     if not fs > 0:
         raise ValueError(f"fs must be positive, got {fs}")
-    block = max(2, int(round(block_s * fs)))
+    block = max(2, round(block_s * fs))
     count = phase_difference.size // block
     if count < 3:
         return False
@@ -111,7 +111,13 @@ def body_motion(
 
 
 def peak_to_floor_db(
-    freqs: np.ndarray, spectrum: np.ndarray, low_hz: float, high_hz: float, peak_hz: float, *, exclude_hz: float = 0.1
+    freqs: np.ndarray,
+    spectrum: np.ndarray,
+    low_hz: float,
+    high_hz: float,
+    peak_hz: float,
+    *,
+    exclude_hz: float = 0.1,
 ) -> float | None:
     """Spectral peak-to-floor ratio [dB] of the line at ``peak_hz`` inside a band [A].
 

@@ -24,7 +24,7 @@ __all__ = ["ActiveVital", "choose_heart_peak", "scaled_taps"]
 
 def scaled_taps(taps_at_20hz: int, fs_hz: float) -> int:
     """FIR length for ``fs_hz`` with the same duration as ``taps_at_20hz`` taps at 20 Hz (odd) [A]."""
-    taps = max(3, int(round(taps_at_20hz * fs_hz / 20.0)))
+    taps = max(3, round(taps_at_20hz * fs_hz / 20.0))
     return taps if taps % 2 else taps + 1
 
 
@@ -116,7 +116,9 @@ class ActiveVital:
 
         heart_band = band_within_nyquist(p.heart_band_hz, fs_hz)
         freqs, spectrum = magnitude_spectrum(refined, fs_hz, p.nfft)
-        response = fir_band_response(fs_hz, *heart_band, scaled_taps(p.heart_fir_taps, fs_hz), freqs.size * 2 - 2)
+        response = fir_band_response(
+            fs_hz, *heart_band, scaled_taps(p.heart_fir_taps, fs_hz), freqs.size * 2 - 2
+        )
         heart_spectrum = gaussian_smooth(response * spectrum, freqs[1] - freqs[0], p.gaussian_sigma_hz)
         peak = choose_heart_peak(
             freqs,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,13 +46,13 @@ def subtract_harmonics(
         raise ValueError(f"x must be 1-D, got shape {x.shape}")
     orders = np.arange(1, harmonics + 1)
     orders = orders[orders * fundamental_hz < 0.5 * fs]
-    segment = max(int(round(segment_s * fs)), 2 * orders.size + 3)
+    segment = max(round(segment_s * fs), 2 * orders.size + 3)
     starts = list(range(0, x.size, segment))
     if len(starts) > 1 and x.size - starts[-1] < segment // 2:
         starts.pop()
     bounds = [*starts, x.size]
     residual = np.empty_like(x)
-    for start, stop in zip(bounds[:-1], bounds[1:], strict=True):
+    for start, stop in itertools.pairwise(bounds):
         t = np.arange(start, stop) / fs
         arguments = 2.0 * np.pi * fundamental_hz * np.outer(t, orders)
         design = np.column_stack((np.ones_like(t), t - t.mean(), np.cos(arguments), np.sin(arguments)))
@@ -96,9 +97,13 @@ class ScatteringModel:
         if neighbour_signals is None:
             neighbour_signals = (bin_signal if bin_signal is not None else np.exp(1j * phase))[None, :]
         if neighbour_signals.ndim != 2 or neighbour_signals.shape[1] != phase.size:
-            raise ValueError(f"neighbour_signals must have shape (bins, {phase.size}), got {neighbour_signals.shape}")
+            raise ValueError(
+                f"neighbour_signals must have shape (bins, {phase.size}), got {neighbour_signals.shape}"
+            )
         scale = -wavelength_m / (4.0 * np.pi)
-        toward = np.stack([unwrapped_phase(row, center=circle_fit_center(row)) * scale for row in neighbour_signals])
+        toward = np.stack(
+            [unwrapped_phase(row, center=circle_fit_center(row)) * scale for row in neighbour_signals]
+        )
         resp_band = band_within_nyquist(p.resp_band_hz, fs_hz)
         heart_band = band_within_nyquist(p.heart_band_hz, fs_hz)
         # the bin whose complex echo carries the most respiration-band power: a weak bin's phase is
@@ -109,14 +114,18 @@ class ScatteringModel:
             for row in neighbour_signals
         ]
         resp_row = int(np.argmax(resp_power))
-        br, br_quality, peaks, breath_mm, breath_hz = breath_branch(toward[resp_row], fs_hz, p, count_peaks=False)
+        br, br_quality, peaks, breath_mm, breath_hz = breath_branch(
+            toward[resp_row], fs_hz, p, count_peaks=False
+        )
 
         hr = hr_quality = None
         heart_mm = band_limited_waveform(toward[resp_row], fs_hz, *heart_band) * 1e3
         if breath_hz is not None:
             residuals = np.stack(
                 [
-                    subtract_harmonics(row, fs_hz, breath_hz, harmonics=self.harmonics, segment_s=self.segment_s)
+                    subtract_harmonics(
+                        row, fs_hz, breath_hz, harmonics=self.harmonics, segment_s=self.segment_s
+                    )
                     for row in toward
                 ]
             )
@@ -124,7 +133,9 @@ class ScatteringModel:
             out_band = residuals - in_band
             signal_cov = in_band @ in_band.T
             noise_cov = out_band @ out_band.T
-            noise_cov += 1e-9 * np.trace(noise_cov) * np.eye(noise_cov.shape[0]) + 1e-30 * np.eye(noise_cov.shape[0])
+            noise_cov += 1e-9 * np.trace(noise_cov) * np.eye(noise_cov.shape[0]) + 1e-30 * np.eye(
+                noise_cov.shape[0]
+            )
             _, vectors = eigh(signal_cov, noise_cov)
             weights = vectors[:, -1]
             weights = weights * np.sign(weights[np.argmax(np.abs(weights))])
@@ -135,6 +146,11 @@ class ScatteringModel:
                 index, _ = parabolic_peak(spectrum, int(candidates[0]))
                 heart_hz = index * (freqs[1] - freqs[0])
                 hr = 60.0 * heart_hz
-                hr_quality = peak_to_floor_db(freqs, spectrum, *heart_band, heart_hz, exclude_hz=p.quality_exclude_hz)
-                heart_mm = band_limited_waveform(combined / max(np.abs(weights).sum(), 1e-12), fs_hz, *heart_band) * 1e3
+                hr_quality = peak_to_floor_db(
+                    freqs, spectrum, *heart_band, heart_hz, exclude_hz=p.quality_exclude_hz
+                )
+                heart_mm = (
+                    band_limited_waveform(combined / max(np.abs(weights).sum(), 1e-12), fs_hz, *heart_band)
+                    * 1e3
+                )
         return AlgorithmResult(hr, br, peaks, hr_quality, br_quality, breath_mm, heart_mm)

@@ -20,6 +20,7 @@ __all__ = ["SecondOrderDE", "second_derivative"]
 # an autocorrelation, but the function should return the derivative it is named after.
 _STENCIL = np.array([1.0, 2.0, -1.0, -4.0, -1.0, 2.0, 1.0]) / 16.0
 
+
 def second_derivative(x: np.ndarray, fs: float) -> np.ndarray:
     """Second derivative by the 7-point noise-robust stencil [A: from a public re-implementation].
 
@@ -89,10 +90,14 @@ class SecondOrderDE:
             hr = 60.0 * fs_hz / fractional
             heart_band = band_within_nyquist(p.heart_band_hz, fs_hz)
             freqs, spectrum = magnitude_spectrum(centred, fs_hz, p.nfft)
-            hr_quality = peak_to_floor_db(freqs, spectrum, *heart_band, hr / 60.0, exclude_hz=p.quality_exclude_hz)
+            hr_quality = peak_to_floor_db(
+                freqs, spectrum, *heart_band, hr / 60.0, exclude_hz=p.quality_exclude_hz
+            )
 
         toward_m = -detrend(phase) * (wavelength_m / (4.0 * np.pi))
         br, br_quality, peaks, breath_mm = bandpass_breath(toward_m, fs_hz, p)
-        heart_mm = sosfiltfilt(butter_bandpass(band_within_nyquist(p.heart_band_hz, fs_hz), fs_hz, 4), toward_m) * 1e3
+        heart_mm = (
+            sosfiltfilt(butter_bandpass(band_within_nyquist(p.heart_band_hz, fs_hz), fs_hz, 4), toward_m)
+            * 1e3
+        )
         return AlgorithmResult(hr, br, peaks, hr_quality, br_quality, breath_mm, heart_mm)
-

@@ -94,8 +94,8 @@ class TI:
         breath = sosfilt(butter_bandpass(breath_band, fs_hz, 2), difference)
         heart = sosfilt(butter_bandpass(heart_band, fs_hz, 4), difference)
 
-        breath_len = min(phase.size, int(round(self.breath_buffer_20hz * fs_hz / 20.0)))
-        heart_len = min(phase.size, int(round(self.heart_buffer_20hz * fs_hz / 20.0)))
+        breath_len = min(phase.size, round(self.breath_buffer_20hz * fs_hz / 20.0))
+        heart_len = min(phase.size, round(self.heart_buffer_20hz * fs_hz / 20.0))
         nfft = max(self.nfft, heart_len)
         breath_freqs, breath_spectrum = self._spectrum(breath[-breath_len:], fs_hz, nfft)
         heart_freqs, heart_spectrum = self._spectrum(heart[-heart_len:], fs_hz, nfft)
@@ -106,27 +106,34 @@ class TI:
         if breath_candidates.size:
             breath_hz = float(breath_freqs[breath_candidates[0]])
             br = 60.0 * breath_hz
-            br_quality = peak_to_floor_db(breath_freqs, breath_spectrum, *search, breath_hz, exclude_hz=p.quality_exclude_hz)
+            br_quality = peak_to_floor_db(
+                breath_freqs, breath_spectrum, *search, breath_hz, exclude_hz=p.quality_exclude_hz
+            )
 
         hr = hr_quality = None
         heart_hz = self._heart_line(heart_freqs, heart_spectrum, heart_band, breath_hz, fs_hz)
         if heart_hz is not None:
             hr = 60.0 * heart_hz
-            hr_quality = peak_to_floor_db(heart_freqs, heart_spectrum, *heart_band, heart_hz, exclude_hz=p.quality_exclude_hz)
+            hr_quality = peak_to_floor_db(
+                heart_freqs, heart_spectrum, *heart_band, heart_hz, exclude_hz=p.quality_exclude_hz
+            )
 
         # the filters run on the phase *difference*: integrate to show displacement toward the radar
         scale = -wavelength_m / (4.0 * np.pi) * 1e3
         breath_mm = np.cumsum(breath) * scale
         heart_mm = np.cumsum(heart) * scale
         start = phase.size - breath_len
-        peaks = breath_peak_times(
-            breath_mm[start:],
-            fs_hz,
-            breath_hz,
-            distance_factor=p.peak_distance_factor,
-            prominence_iqr=p.peak_prominence_iqr,
-            max_breath_hz=search[1],
-        ) + start / fs_hz
+        peaks = (
+            breath_peak_times(
+                breath_mm[start:],
+                fs_hz,
+                breath_hz,
+                distance_factor=p.peak_distance_factor,
+                prominence_iqr=p.peak_prominence_iqr,
+                max_breath_hz=search[1],
+            )
+            + start / fs_hz
+        )
         flags = ["motion"] if self._motion(heart) else []
         return AlgorithmResult(hr, br, peaks, hr_quality, br_quality, breath_mm, heart_mm, flags)
 

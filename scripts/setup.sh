@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Set up ActiveVital on a fresh machine: a virtualenv in .venv with the package installed editable.
+#   scripts/setup.sh          runtime only (the demo)
+#   scripts/setup.sh dev      plus the test tools, the vision extra (CPU torch) and the TypeScript MCAP reader
+# Safe to run again: it only installs what is missing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+want="${1:-runtime}"
+PY="${PYTHON:-python3.11}"
+command -v "$PY" >/dev/null 2>&1 || PY=python3
+if ! "$PY" -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else 1)'; then
+  echo "setup: ActiveVital needs Python 3.11 (found $("$PY" --version 2>&1)); set PYTHON=/path/to/python3.11" >&2
+  exit 1
+fi
+if [ ! -x .venv/bin/python ]; then
+  "$PY" -m venv .venv
+fi
+. .venv/bin/activate
+export PIP_DISABLE_PIP_VERSION_CHECK=1
+stamp=".venv/.activevital-$want-$(sha1sum pyproject.toml | cut -c1-12)"
+if [ ! -f "$stamp" ]; then
+  if [ "$want" = dev ]; then
+    # torch is pinned in the extra (torch==2.13.0): on this kind of machine that is the local CPU
+    # wheel, never a multi-GB CUDA build.
+    pip install -q -e ".[dev,vision]"
+  else
+    pip install -q -e .
+  fi
+  touch "$stamp"
+fi
+if [ "$want" = dev ] && command -v npm >/dev/null 2>&1 && [ ! -d tests/js/node_modules/@mcap/core ]; then
+  npm ci --prefix tests/js --no-audit --no-fund --loglevel=error
+fi
