@@ -111,7 +111,12 @@ def _cmd_controller(a: argparse.Namespace) -> int:
     from activevital.services.controller.service import ControllerServiceSettings, main
 
     values = {
-        "control": {"paradigm": a.paradigm, "orientation": a.orientation, "d_ref_m": a.d_ref, "anchor_max_age_s": a.anchor_max_age}
+        "control": {
+            "paradigm": a.paradigm,
+            "orientation": a.orientation,
+            "d_ref_m": a.d_ref,
+            "anchor_max_age_s": a.anchor_max_age,
+        }
     }
     return main(_settings(ControllerServiceSettings, "controller", a, values))
 
@@ -133,7 +138,7 @@ def _cmd_vitals(a: argparse.Namespace) -> int:
             VitalsServiceSettings,
             "vitals",
             a,
-            {"pipeline": {"algorithm": a.algorithm}, "radar_key": a.radar_key},
+            {"pipeline": {"algorithm": a.algorithm}, "robots": a.robots},
         )
     )
 
@@ -207,6 +212,19 @@ def _cmd_status(a: argparse.Namespace) -> int:
     from activevital.tools import show_status
 
     return show_status(_bus_settings(a), as_json=a.json, timeout_s=a.timeout)
+
+
+def _cmd_doctor(a: argparse.Namespace) -> int:
+    from activevital.doctor import run_doctor
+
+    expect = [e.strip() for e in a.expect.split(",") if e.strip()]
+    return run_doctor(
+        _bus_settings(a),
+        expect=expect,
+        as_json=a.json,
+        timeout_s=a.timeout,
+        max_clock_skew_s=a.max_clock_skew,
+    )
 
 
 def _cmd_import(a: argparse.Namespace) -> int:
@@ -299,14 +317,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--paradigm", choices=["static", "proximity", "active"])
     p.add_argument("--orientation", choices=["normal", "translation"])
     p.add_argument("--d-ref", type=float, help="standoff distance D_ref [m]")
-    p.add_argument("--anchor-max-age", type=float, help="an anchor older than this [s, sensor time] stops motion")
+    p.add_argument(
+        "--anchor-max-age", type=float, help="an anchor older than this [s, sensor time] stops motion"
+    )
 
     p = add("arm", _cmd_arm, "an arm driver: the simulated arm or a ROS 2 bridge")
     p.add_argument("--driver", choices=["sim", "ros2"], default="sim")
 
     p = add("vitals", _cmd_vitals, "breathing and heart rate from the radar frames")
     p.add_argument("--algorithm", help="activevital, second-order-de, bandpass, scattering-model, ti")
-    p.add_argument("--radar-key", help="key expression of the radar frames")
+    p.add_argument(
+        "--robots", help="robot ids whose radars to serve, as a key chunk ('*' = all; default: --robot-id)"
+    )
 
     p = add("record", _cmd_record, "record every key of the robot to MCAP")
     p.add_argument("-o", "--output", type=Path, required=True)
@@ -352,6 +374,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.add_argument("--timeout", type=float, default=2.0)
 
+    p = add("doctor", _cmd_doctor, "check a deployment: router, services, stream rates, clocks")
+    p.add_argument(
+        "--expect",
+        default="radar_ingest,camera,vision,controller,arm,vitals",
+        help="comma-separated services that must be alive",
+    )
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--timeout", type=float, default=5.0, help="seconds to watch the streams")
+    p.add_argument(
+        "--max-clock-skew", type=float, default=0.05, help="allowed clock difference between computers [s]"
+    )
+
     p = add("import", _cmd_import, "convert a real radar capture to an MCAP recording", bus=False)
     p.add_argument("kind", choices=["dca1000", "infineon"])
     p.add_argument("path", type=Path)
@@ -366,7 +400,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", type=Path, help="default: RECORDING.recovered.mcap")
 
     p = add("bench", _cmd_bench, "benchmarks (simulated, seeded) printing JSON", bus=False)
-    p.add_argument("what", nargs="?", default="tables", choices=["tables", "align", "perf", "codec"])
+    p.add_argument(
+        "what", nargs="?", default="tables", choices=["tables", "align", "perf", "codec", "soak", "scaling"]
+    )
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="options passed to the soak and scaling benchmarks")
     p.add_argument("--subjects", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=1)

@@ -389,6 +389,7 @@ class VitalsEstimate(Message):
     schema_name: ClassVar[str] = "activevital.VitalsEstimate"
 
     algorithm: str = Field(description="[-] algorithm name, e.g. 'activevital', 'bandpass'")
+    radar_id: str = Field(default="radar0", description="[-] radar whose frames the window holds")
     window_start_ns: int = Field(ge=0, description="[ns] stamp of the first frame in the window")
     window_end_ns: int = Field(ge=0, description="[ns] stamp of the last frame in the window")
     hr_bpm: float | None = Field(default=None, ge=0, description="[bpm] heart rate, None when not valid")

@@ -63,8 +63,11 @@ TARGETS = {
 }
 
 
-def random_starts(n_starts: int, seed: int) -> list[Scenario]:
-    """``n_starts`` seeded scenarios with the subject offset and turned within the issue's ranges."""
+def random_starts(n_starts: int, seed: int, arm: dict | None = None) -> list[Scenario]:
+    """``n_starts`` seeded scenarios with the subject offset and turned within the issue's ranges.
+
+    ``arm`` overrides fields of the scenario's ``arm`` section (e.g. its speed limits).
+    """
     if n_starts < 1:
         raise ValueError(f"n_starts must be at least 1, got {n_starts}")
     rng = np.random.default_rng([seed, 0xA11C])
@@ -83,7 +86,12 @@ def random_starts(n_starts: int, seed: int) -> list[Scenario]:
                     "seed": int(rng.integers(0, 2**31)),
                     "duration_s": 30.0,
                     "subject": {"chest_position_m": chest, "yaw_deg": yaw},
-                    "camera": {"hfov_deg": CAMERA_HFOV_DEG, "width": CAMERA_SIZE_PX[0], "height": CAMERA_SIZE_PX[1]},
+                    "arm": dict(arm or {}),
+                    "camera": {
+                        "hfov_deg": CAMERA_HFOV_DEG,
+                        "width": CAMERA_SIZE_PX[0],
+                        "height": CAMERA_SIZE_PX[1],
+                    },
                 }
             )
         )
@@ -162,7 +170,9 @@ def run_start(
                 if command.stop:
                     arm.hold()
                 else:
-                    arm.set_target(command.position_m, command.yaw_rad, command.pitch_rad, command.max_speed_m_s)
+                    arm.set_target(
+                        command.position_m, command.yaw_rad, command.pitch_rad, command.max_speed_m_s
+                    )
             if not states or states[-1] != status.state.value:
                 states.append(status.state.value)
             truth = world.truth(t_s, pose)
@@ -203,8 +213,13 @@ def _percentile(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
 
 
-def run_alignment(n_starts: int, seed: int, orientation: str, paradigm: str = "active") -> dict:
+def run_alignment(
+    n_starts: int, seed: int, orientation: str, paradigm: str = "active", arm: dict | None = None
+) -> dict:
     """The benchmark over ``n_starts`` seeded random starts for one orientation law and paradigm.
+
+    ``arm`` overrides fields of the simulated arm (``activevital.sim.scenario.Arm``), e.g.
+    ``{"max_speed_m_s": 0.5}``; the controller's limits follow the arm's.
 
     Returns
     -------
@@ -217,7 +232,7 @@ def run_alignment(n_starts: int, seed: int, orientation: str, paradigm: str = "a
         raise ValueError(f"orientation must be 'normal' or 'translation', got {orientation!r}")
     if paradigm not in ("static", "proximity", "active"):
         raise ValueError(f"paradigm must be static, proximity or active, got {paradigm!r}")
-    runs = [run_start(scenario, orientation, paradigm) for scenario in random_starts(n_starts, seed)]
+    runs = [run_start(scenario, orientation, paradigm) for scenario in random_starts(n_starts, seed, arm)]
     held = [r for r in runs if r["time_to_hold_s"] is not None]
     times = [r["time_to_hold_s"] for r in held]
     final_abs = {}
@@ -229,10 +244,17 @@ def run_alignment(n_starts: int, seed: int, orientation: str, paradigm: str = "a
         "paradigm": paradigm,
         "n_starts": n_starts,
         "seed": seed,
-        "time_to_hold_s": {"p95": _percentile(times, 95), "median": _percentile(times, 50), "max": max(times, default=None)},
+        "arm": dict(arm or {}),
+        "time_to_hold_s": {
+            "p95": _percentile(times, 95),
+            "median": _percentile(times, 50),
+            "max": max(times, default=None),
+        },
         "never_held": len(runs) - len(held),
         "final_abs": final_abs,
-        "overshoots_max": {axis: max(r["overshoots"][axis] for r in runs) for axis in ("lateral", "vertical", "depth")},
+        "overshoots_max": {
+            axis: max(r["overshoots"][axis] for r in runs) for axis in ("lateral", "vertical", "depth")
+        },
         "runs": runs,
     }
 

@@ -70,6 +70,7 @@ _HEADROOM = 0.5  # -6 dBFS
 _NOISE_PEAK_SIGMAS = 4.0
 _NOISE_STREAM = 0x52414441
 _REFERENCE_RANGE_M = 1.0
+_BLOCK = 128
 
 
 @dataclass(frozen=True)
@@ -283,9 +284,15 @@ class RadarSimulator:
         w_im = (magnitude * np.sin(phase)).astype(np.float32)
         weights = np.concatenate([w_re, w_im, w_re * dphase_per_chirp.astype(np.float32), w_im * dphase_per_chirp.astype(np.float32)])
         omega = (2.0 * math.pi * beat / cfg.sample_rate_hz).astype(np.float32)
-        fast = np.outer(omega, self._n)
-        cos_part = weights @ np.cos(fast)
-        sin_part = weights @ np.sin(fast)
+        # Products in blocks of _BLOCK scatterers: each block's matrix product stays below OpenBLAS's
+        # threading threshold, so a busy machine does not thrash threads on these small products.
+        blocks = -(-len(omega) // _BLOCK)
+        pad = blocks * _BLOCK - len(omega)
+        omega = np.pad(omega, (0, pad))
+        weights = np.pad(weights, ((0, 0), (0, pad))).reshape(len(weights), blocks, _BLOCK).transpose(1, 0, 2)
+        fast = np.outer(omega, self._n).reshape(blocks, _BLOCK, -1)
+        cos_part = np.matmul(weights, np.cos(fast)).sum(axis=0)
+        sin_part = np.matmul(weights, np.sin(fast)).sum(axis=0)
         nrx = cfg.num_rx
         real = cos_part[:nrx] - sin_part[nrx : 2 * nrx]
         imag = sin_part[:nrx] + cos_part[nrx : 2 * nrx]

@@ -277,14 +277,15 @@ RANDOM_RANGES = {
     "breathing.rate_variability": (0.05, 0.12),
     "heart.rate_bpm": (50.0, 110.0),
     "heart.displacement_mm": (0.2, 0.5),
-    "heart.hrv_sdnn_ms": (20.0, 60.0),
+    "heart.hrv_sdnn_ms": (20.0, 50.0),
     "yaw_deg": (-45.0, 45.0),
     "chest_position_m.x": (0.8, 1.2),
     "chest_position_m.y": (-0.3, 0.3),
     "chest_position_m.z": (0.95, 1.15),
 }
 """Uniform ranges of :func:`random_scenarios` (keys relative to ``subject``). Rates, yaw and the lateral
-offset are the issue's ranges; depth, displacement, variability and distance follow dsp-and-sim.md 3.2 [A]."""
+offset are the issue's ranges; depth, displacement, variability and distance follow dsp-and-sim.md 3.2 [A].
+``heart.hrv_sdnn_ms`` is drawn from its range and then scaled by 70 / rate_bpm (the range is at 70 bpm)."""
 
 
 def random_scenarios(n: int, seed: int, duration_s: float = 75.0) -> list[Scenario]:
@@ -323,9 +324,10 @@ def random_scenarios(n: int, seed: int, duration_s: float = 75.0) -> list[Scenar
                 "rate_variability": draw("breathing.rate_variability"),
             },
             "heart": {
-                "rate_bpm": draw("heart.rate_bpm"),
+                "rate_bpm": (heart_rate := draw("heart.rate_bpm")),
                 "displacement_mm": draw("heart.displacement_mm"),
-                "hrv_sdnn_ms": draw("heart.hrv_sdnn_ms"),
+                # HRV falls as the heart rate rises [S: Sacha 2013, SDNN ~ RR]: the range holds at 70 bpm.
+                "hrv_sdnn_ms": draw("heart.hrv_sdnn_ms") * 70.0 / heart_rate,
             },
         }
         scenarios.append(

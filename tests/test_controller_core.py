@@ -394,3 +394,18 @@ def test_yaw_rate_limit_clips_a_large_turn():
     command, status = one_step(settings, arm, np.array([1.0, 0.0, 1.2]), facing_normal(40.0))
     assert math.degrees(command.yaw_rad) == pytest.approx(2.0)
     assert "yaw_rate" in status.clipped
+
+
+def test_workspace_limit_makes_the_orbit_stop_at_its_edge():
+    # Facing 30 degrees away, the full orbit would put the radar at y = -0.3 - 0.8 sin 30 = -0.7;
+    # with the box ending at y = -0.62 the nearest reachable view is sin(theta) = 0.32 / 0.8: 23.6 degrees.
+    chest = np.array([1.0, -0.3, 1.2])
+    box = WorkspaceBox(min_m=(-0.5, -0.62, 0.3), max_m=(1.5, 1.0, 1.8))
+    arm = KinematicArm([0.0, 0.0, 1.2])
+    controller = Controller(ControllerSettings(workspace=box), CAMERA)
+    records = run_loop(controller, arm, chest, facing_normal(30.0))
+    assert records[-1][2].state is ControllerState.HOLD
+    assert math.degrees(arm.yaw) == pytest.approx(math.degrees(math.asin(0.32 / 0.8)), abs=1.5)
+    assert arm.position[1] >= -0.62 - 1e-9
+    assert abs(records[-1][3][1]) < 0.01 and abs(records[-1][3][0] - 0.8) < 0.01
+    assert any("workspace" in r[2].clipped for r in records)

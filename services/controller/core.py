@@ -439,25 +439,40 @@ class Controller:
     def _reachable_view(self, chest_base: np.ndarray, wanted: np.ndarray) -> tuple[float, float, list[str]]:
         """The view direction nearest to ``wanted`` that the mount can take from the D_ref sphere.
 
-        Directions are tried from ``wanted`` toward the robot's forward axis (+x of the base, the view
-        of a subject facing the robot) in 5 % steps; the first whose yaw and pitch are in range and whose
-        position on the sphere lies in the workspace box wins [A].
+        Directions ``f * wanted + (1 - f) * forward`` are searched, ``forward`` being the robot's +x
+        (the view of a subject who faces the robot): ``f = 1`` if it is reachable, else the largest
+        reachable ``f`` by bisection. Reachable: yaw and pitch clipped to their ranges, and the position
+        on the sphere inside the workspace box [A].
         """
         s = self.settings
         forward = np.array([1.0, 0.0, 0.0])
         wanted = wanted / float(np.linalg.norm(wanted))
-        clips: list[str] = []
-        yaw = pitch = 0.0
-        for fraction in np.linspace(1.0, 0.0, 21):
+
+        def view(fraction: float) -> tuple[float, float, list[str], bool]:
             direction = fraction * wanted + (1.0 - fraction) * forward
             if float(np.linalg.norm(direction)) < 1e-9:
-                continue
+                direction = forward
             yaw, pitch = law.yaw_pitch_of(direction)
             yaw, yaw_clipped = safety.clip_angle_range(yaw, s.yaw_range_rad)
             pitch, pitch_clipped = safety.clip_angle_range(pitch, s.pitch_range_rad)
             clips = [safety.CLIP_YAW_RANGE] * yaw_clipped + [safety.CLIP_PITCH_RANGE] * pitch_clipped
-            if s.workspace.contains(chest_base - s.d_ref_m * law.boresight(yaw, pitch)):
-                return yaw, pitch, clips + [safety.CLIP_WORKSPACE] * bool(fraction < 1.0)
+            inside = s.workspace.contains(chest_base - s.d_ref_m * law.boresight(yaw, pitch))
+            return yaw, pitch, clips, inside
+
+        yaw, pitch, clips, inside = view(1.0)
+        if inside:
+            return yaw, pitch, clips
+        low, high = 0.0, 1.0
+        yaw, pitch, clips, inside = view(low)
+        if not inside:
+            return yaw, pitch, [*clips, safety.CLIP_WORKSPACE]
+        for _ in range(16):
+            middle = 0.5 * (low + high)
+            if view(middle)[3]:
+                low = middle
+            else:
+                high = middle
+        yaw, pitch, clips, _ = view(low)
         return yaw, pitch, [*clips, safety.CLIP_WORKSPACE]
 
     def _average_chest(

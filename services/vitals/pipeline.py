@@ -517,6 +517,7 @@ class VitalsPipeline:
         estimate = VitalsEstimate(
             header=header,
             algorithm=self.algorithm.name,
+            radar_id=self.config.radar_id if self.config is not None else "radar0",
             window_start_ns=int(stamps[0]),
             window_end_ns=int(stamps[-1]),
             hr_bpm=hr if hr_valid else None,

@@ -13,9 +13,10 @@ from collections import deque
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from activevital.common.bus import BusSettings, get
+from activevital.common import codec
+from activevital.common.bus import BusSettings, Publisher
 from activevital.common.errors import ActiveVitalError, ConfigError
-from activevital.common.keys import Stream
+from activevital.common.keys import ROOT, Stream, key
 from activevital.common.messages import (
     ChestAnchor,
     ControllerStatus,
@@ -39,9 +40,9 @@ class VitalsServiceSettings(BaseModel):
     history_s: float = Field(
         default=3600.0, gt=0, description="[s] sensor time of estimates kept for vitals/history"
     )
-    radar_key: str | None = Field(
+    robots: str | None = Field(
         default=None,
-        description="[-] key expression of the radar frames (default: this robot's radar/frames)",
+        description="[-] robot ids whose radars this service serves, as a key chunk ('*' = every robot); default: bus.robot_id",
     )
 
 
@@ -60,13 +61,30 @@ def parse_history_seconds(parameters: str) -> float | None:
     return None
 
 
+class _Stream:
+    """One radar's chain: its pipeline and the publishers of the robot it belongs to."""
+
+    def __init__(self, ctx: ServiceContext, robot: str, settings: VitalsServiceSettings) -> None:
+        self.robot = robot
+        self.pipeline = VitalsPipeline(settings.pipeline)
+        self.configured = False
+        self.estimates = Publisher(ctx.session, key(robot, Stream.VITALS_ESTIMATE), VitalsEstimate)
+        self.waveforms = Publisher(ctx.session, key(robot, Stream.VITALS_WAVEFORM), VitalsWaveform)
+        ctx._declared += [self.estimates, self.waveforms]
+
+
 def main(settings: VitalsServiceSettings) -> int:
-    """Run the vitals service until SIGINT/SIGTERM."""
+    """Run the vitals service until SIGINT/SIGTERM.
+
+    Each radar (robot id, radar id) gets its own pipeline, so one service can serve several radars;
+    anchors and controller status of a robot apply to that robot's radars.
+    """
 
     def body(ctx: ServiceContext) -> None:
-        pipeline = VitalsPipeline(settings.pipeline)
-        estimates = ctx.publisher(Stream.VITALS_ESTIMATE, VitalsEstimate)
-        waveforms = ctx.publisher(Stream.VITALS_WAVEFORM, VitalsWaveform)
+        own = ctx.bus.robot_id
+        robots = settings.robots or own
+        streams: dict[tuple[str, str], _Stream] = {}
+        configs: dict[tuple[str, str], RadarConfig] = {}
         history: deque[VitalsEstimate] = deque()
 
         def latest(_: str) -> list[Message]:
@@ -81,31 +99,49 @@ def main(settings: VitalsServiceSettings) -> int:
 
         ctx.queryable(Stream.VITALS_LATEST, latest)
         ctx.queryable(Stream.VITALS_HISTORY, recent)
-        ctx.subscribe(Stream.RADAR_CONFIG, RadarConfig)
-        ctx.subscribe(Stream.RADAR_FRAMES, RadarFrame, key_expr=settings.radar_key)
-        ctx.subscribe(Stream.VISION_CHEST, ChestAnchor)
-        ctx.subscribe(Stream.CONTROLLER_STATUS, ControllerStatus)
+        for stream, cls in (
+            (Stream.RADAR_CONFIG, RadarConfig),
+            (Stream.RADAR_FRAMES, RadarFrame),
+            (Stream.VISION_CHEST, ChestAnchor),
+            (Stream.CONTROLLER_STATUS, ControllerStatus),
+        ):
+            ctx.subscribe(stream, cls, key_expr=f"{ROOT}/{robots}/{stream.value}")
         ctx.detail["algorithm"] = settings.pipeline.algorithm
-        configured = _ask_config(ctx, pipeline)
-        latencies: deque[float] = deque(maxlen=1000)
+        for robot, config in _ask_configs(ctx, robots):
+            configs[(robot, config.radar_id)] = config
+        latencies: deque[float] = deque(maxlen=2000)
+
+        def stream_for(robot: str, radar_id: str) -> _Stream:
+            chain = streams.get((robot, radar_id))
+            if chain is None:
+                chain = streams[(robot, radar_id)] = _Stream(ctx, robot, settings)
+            return chain
 
         while not ctx.stop.is_set():
-            for tag, _, message in ctx.poll(0.1):
+            for tag, sample_key, message in ctx.poll(0.1):
+                robot = sample_key.split("/")[1]
                 if tag == Stream.RADAR_FRAMES.value:
-                    if not configured:
-                        ctx.count("frames_before_config")
-                        continue
+                    frame: RadarFrame = message  # type: ignore[assignment]
+                    chain = stream_for(robot, frame.radar_id)
+                    if not chain.configured:
+                        config = configs.get((robot, frame.radar_id))
+                        if config is None:
+                            ctx.count("frames_before_config")
+                            continue
+                        chain.pipeline.set_config(config)
+                        chain.configured = True
                     received = time.perf_counter()
                     try:
-                        results = pipeline.push_frame(message)  # type: ignore[arg-type]
+                        results = chain.pipeline.push_frame(frame)
                     except ActiveVitalError as exc:
-                        ctx.rejects.reject(ctx.bus.key(Stream.RADAR_FRAMES), exc)
+                        ctx.rejects.reject(sample_key, exc)
                         continue
                     for estimate, waveform in results:
-                        estimates.put(estimate)
-                        waveforms.put(waveform)
+                        chain.estimates.put(estimate)
+                        chain.waveforms.put(waveform)
                         latencies.append(time.perf_counter() - received)
-                        history.append(estimate)
+                        if robot == own:
+                            history.append(estimate)
                         ctx.count("estimates")
                     while (
                         history
@@ -114,30 +150,47 @@ def main(settings: VitalsServiceSettings) -> int:
                     ):
                         history.popleft()
                 elif tag == Stream.RADAR_CONFIG.value:
-                    pipeline.set_config(message)  # type: ignore[arg-type]
-                    configured = True
-                    ctx.detail["config_id"] = message.config_id()  # type: ignore[attr-defined]
+                    config: RadarConfig = message  # type: ignore[no-redef]
+                    configs[(robot, config.radar_id)] = config
+                    chain = stream_for(robot, config.radar_id)
+                    chain.pipeline.set_config(config)
+                    chain.configured = True
                 elif tag == Stream.VISION_CHEST.value:
-                    pipeline.push_anchor(message)  # type: ignore[arg-type]
+                    for (r, _), chain in streams.items():
+                        if r == robot:
+                            chain.pipeline.push_anchor(message)  # type: ignore[arg-type]
                 elif tag == Stream.CONTROLLER_STATUS.value:
-                    pipeline.push_controller_status(message)  # type: ignore[arg-type]
-            for name, value in pipeline.counters.items():
+                    for (r, _), chain in streams.items():
+                        if r == robot:
+                            chain.pipeline.push_controller_status(message)  # type: ignore[arg-type]
+            totals: dict[str, int] = {}
+            for chain in streams.values():
+                for name, value in chain.pipeline.counters.items():
+                    totals[name] = totals.get(name, 0) + value
+            for name, value in totals.items():
                 ctx.counters[f"pipeline_{name}"] = value
+            ctx.counters["streams"] = len(streams)
             if latencies:
                 ordered = sorted(latencies)
-                ctx.detail["latency_p99_ms"] = f"{1e3 * ordered[int(0.99 * (len(ordered) - 1))]:.2f}"
+                ctx.detail["latency_p99_ms"] = f"{1e3 * ordered[int(0.99 * (len(ordered) - 1))]:.3f}"
 
     return run_service("vitals", settings.bus, body)
 
 
-def _ask_config(ctx: ServiceContext, pipeline: VitalsPipeline) -> bool:
-    """Ask the radar for its configuration in case its announcement went out before we subscribed."""
+def _ask_configs(ctx: ServiceContext, robots: str) -> list[tuple[str, RadarConfig]]:
+    """(robot, config) of every radar that answers: their announcements may predate our subscription."""
+    configs = []
+    selector = f"{ROOT}/{robots}/{Stream.RADAR_CONFIG.value}"
     try:
-        configs = get(ctx.session, ctx.bus.key(Stream.RADAR_CONFIG), RadarConfig, timeout_s=1.0)
-    except ActiveVitalError:
-        return False
-    if not configs:
-        return False
-    pipeline.set_config(configs[0])
-    ctx.detail["config_id"] = configs[0].config_id()
-    return True
+        for reply in ctx.session.get(selector, timeout=1.0):
+            if reply.ok is None:
+                continue
+            try:
+                config = codec.decode(reply.ok.payload.to_bytes(), RadarConfig)
+            except ActiveVitalError as exc:
+                ctx.rejects.reject(selector, exc)
+                continue
+            configs.append((str(reply.ok.key_expr).split("/")[1], config))
+    except Exception as exc:  # no radar yet: its first publication will configure us
+        ctx.last_error = f"radar/config query: {exc}"
+    return configs

@@ -1,0 +1,166 @@
+"""The whole demo as real processes: JSON summary, live query, clean stop, and an exact offline replay."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from .conftest import wait_for
+
+pytestmark = pytest.mark.slow
+
+ALIGNMENT_KEYS = (
+    "aligned",
+    "time_to_align_s",
+    "lateral_error_m",
+    "vertical_error_m",
+    "depth_error_m",
+    "incidence_deg",
+)
+METRIC_KEYS = (
+    "hr_mae_bpm",
+    "hr_rmse_bpm",
+    "br_mae_bpm",
+    "bi_mae_s",
+    "bi_rmse_s",
+    "hr_windows",
+    "bi_intervals",
+)
+
+
+def _processes_with_env(marker: str) -> list[int]:
+    found = []
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            environ = Path(f"/proc/{pid}/environ").read_bytes()
+        except OSError:
+            continue
+        if marker.encode() in environ:
+            found.append(int(pid))
+    return found
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("demo")
+    record = out / "demo.mcap"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "activevital.cli",
+            "demo",
+            "--duration",
+            "40",
+            "--speed",
+            "4",
+            "--json",
+            "--record",
+            str(record),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
+    stderr_lines: list[str] = []
+    reader = threading.Thread(target=lambda: stderr_lines.extend(iter(proc.stderr.readline, "")), daemon=True)
+    reader.start()
+
+    def endpoint() -> str | None:
+        for line in list(stderr_lines):
+            match = re.search(r"bus (tcp/127\.0\.0\.1:\d+)", line)
+            if match:
+                return match.group(1)
+        return None
+
+    wait_for(lambda: endpoint() is not None or proc.poll() is not None, 120, "the demo to print its endpoint")
+    bus = endpoint()
+    assert bus, "".join(stderr_lines)
+    # While the demo runs, a second shell asks the live vitals service.
+    wait_for(
+        lambda: any(re.match(r"\s+\d+\.\d\s", line) for line in stderr_lines) or proc.poll() is not None,
+        180,
+        "a first window",
+    )
+    query = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "activevital.cli",
+            "query",
+            "vitals",
+            "--json",
+            "--connect",
+            bus,
+            "--robot-id",
+            "demo",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    stdout, _ = proc.communicate(timeout=300)
+    reader.join(timeout=5)
+    return {
+        "returncode": proc.returncode,
+        "stdout": stdout,
+        "stderr": "".join(stderr_lines),
+        "query": query,
+        "bus": bus,
+        "record": record,
+    }
+
+
+def test_demo_exits_zero_with_every_key_finite(demo_run: dict) -> None:
+    assert demo_run["returncode"] == 0, demo_run["stderr"][-3000:]
+    summary = json.loads(demo_run["stdout"].strip().splitlines()[-1])
+    for name in ("scenario", "paradigm", "algorithm", "duration_s", *METRIC_KEYS, "alignment", "recording"):
+        assert name in summary, name
+    for name in METRIC_KEYS:
+        assert isinstance(summary[name], (int, float)) and math.isfinite(summary[name]), (name, summary[name])
+    for name in ALIGNMENT_KEYS:
+        value = summary["alignment"][name]
+        assert value is not None and (isinstance(value, bool) or math.isfinite(value)), (name, value)
+    assert summary["simulated"] is True and summary["duration_s"] == 40
+    assert summary["hr_windows"] >= 1 and summary["bi_intervals"] >= 1
+    assert Path(summary["recording"]) == demo_run["record"] and demo_run["record"].stat().st_size > 100_000
+    assert "HR true" in demo_run["stderr"]  # the readable table went to stderr, the JSON alone to stdout
+
+
+def test_no_process_is_left_running(demo_run: dict) -> None:
+    assert _processes_with_env(f"ACTIVEVITAL_CONNECT={demo_run['bus']}") == []
+
+
+def test_live_query_returned_the_latest_estimate(demo_run: dict) -> None:
+    query = demo_run["query"]
+    assert query.returncode == 0, query.stderr
+    latest = json.loads(query.stdout.strip().splitlines()[-1])
+    assert latest["algorithm"] == "activevital" and latest["stamp_s"] >= 20.0
+    assert {"hr_bpm", "br_bpm", "breath_intervals_s", "range_m"} <= set(latest)
+
+
+def test_evaluate_reproduces_the_live_estimates_exactly(demo_run: dict) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "activevital.cli", "evaluate", str(demo_run["record"]), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout.strip().splitlines()[-1])
+    replay = report["replay"]
+    assert replay["live_windows"] >= 5
+    assert replay["identical"], replay
+    summary = json.loads(demo_run["stdout"].strip().splitlines()[-1])
+    assert report["hr_mae_bpm"] == summary["hr_mae_bpm"] and report["bi_mae_s"] == summary["bi_mae_s"]
