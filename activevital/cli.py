@@ -123,7 +123,7 @@ def _cmd_controller(a: argparse.Namespace) -> int:
 
 def _cmd_arm(a: argparse.Namespace) -> int:
     if a.driver == "ros2":
-        from activevital.services.controller.arms.ros2_bridge import Ros2ArmSettings, main
+        from activevital.services.controller.arms.ros2 import Ros2ArmSettings, main
     else:
         from activevital.services.controller.arms.sim import ArmSettings as Ros2ArmSettings  # type: ignore[assignment]
         from activevital.services.controller.arms.sim import main  # type: ignore[assignment]

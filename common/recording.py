@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -148,9 +149,10 @@ def _open_reader(path: Path):
     try:
         reader = make_reader(f)
         header = reader.get_header()
-    except (McapError, ValueError, OSError, EOFError) as exc:
+    except (McapError, ValueError, OSError, EOFError, struct.error) as exc:
+        # mcap's reader lets struct.error out of a file shorter than its magic
         f.close()
-        raise RecordingError(f"{path}: not a readable MCAP file ({exc})") from None
+        raise RecordingError(f"{path}: not a readable MCAP file ({exc or 'too short'})") from None
     if header.profile != PROFILE:
         f.close()
         raise RecordingError(f"{path}: MCAP profile {header.profile!r} is not an ActiveVital recording")
@@ -192,7 +194,7 @@ def read_recording(
                     publish_time_ns=record.publish_time,
                     payload=bytes(record.data),
                 )
-        except (McapError, ValueError, EOFError, OSError) as exc:
+        except (McapError, ValueError, EOFError, OSError, struct.error) as exc:
             raise RecordingError(
                 f"{p}: recording is damaged ({exc}); try `activevital recover {p}`"
             ) from None
@@ -202,10 +204,15 @@ def read_recording(
 
 def summary(path: str | Path) -> dict[str, Any]:
     """Channels, schemas, message counts and time span of a recording."""
+    from mcap.exceptions import McapError
+
     p = Path(path)
     f, reader = _open_reader(p)
     try:
-        s = reader.get_summary()
+        try:
+            s = reader.get_summary()
+        except (McapError, ValueError, EOFError, OSError, struct.error) as exc:
+            raise RecordingError(f"{p}: recording is damaged ({exc}); try `activevital recover {p}`") from None
         if s is None or s.statistics is None:
             raise RecordingError(
                 f"{p}: recording has no summary (unfinished?); try `activevital recover {p}`"
@@ -214,6 +221,8 @@ def summary(path: str | Path) -> dict[str, Any]:
         channels = {
             ch.topic: {
                 "schema": s.schemas[ch.schema_id].name if ch.schema_id in s.schemas else "",
+                "version": ch.metadata.get("version", ""),
+                "encoding": ch.message_encoding,
                 "messages": stats.channel_message_counts.get(ch.id, 0),
             }
             for ch in s.channels.values()
@@ -228,3 +237,23 @@ def summary(path: str | Path) -> dict[str, Any]:
         }
     finally:
         f.close()
+
+
+def check_schemas(path: str | Path, channels: dict[str, dict[str, Any]]) -> None:
+    """Refuse a recording (``channels`` as :func:`summary` gives them) holding a message type this
+    version cannot decode: an unknown schema, or a schema version other than the current one."""
+    for topic, channel in channels.items():
+        if channel.get("encoding", MESSAGE_ENCODING) != MESSAGE_ENCODING:
+            continue
+        name, version = channel["schema"], channel.get("version", "")
+        cls = MESSAGES_BY_SCHEMA.get(name)
+        if cls is None:
+            raise RecordingError(
+                f"{path}: channel {topic} holds the unknown schema {name!r}; expected one of "
+                f"{', '.join(sorted(MESSAGES_BY_SCHEMA))}"
+            )
+        if version and version != str(cls.schema_version):
+            raise RecordingError(
+                f"{path}: channel {topic} holds {name} v{version}; this version of ActiveVital reads "
+                f"v{cls.schema_version} (a recording from another version)"
+            )

@@ -98,10 +98,12 @@ def random_starts(n_starts: int, seed: int, arm: dict | None = None) -> list[Sce
     return scenarios
 
 
-def controller_settings_for(scenario: Scenario, orientation: str, paradigm: str) -> ControllerSettings:
-    """Controller settings matched to the simulated camera and arm of ``scenario``."""
+def controller_settings_for(
+    scenario: Scenario, orientation: str, paradigm: str, overrides: dict | None = None
+) -> ControllerSettings:
+    """Controller settings matched to the simulated camera and arm of ``scenario``, then ``overrides``."""
     arm = scenario.arm
-    return ControllerSettings(
+    settings = ControllerSettings(
         paradigm=paradigm,  # type: ignore[arg-type]
         orientation=orientation,  # type: ignore[arg-type]
         calibration=Calibration(camera_offset_m=scenario.camera.offset_m),
@@ -112,6 +114,8 @@ def controller_settings_for(scenario: Scenario, orientation: str, paradigm: str)
         max_pitch_rate_rad_s=math.radians(arm.max_angular_speed_deg_s),
         control_period_s=1.0 / CAMERA_RATE_HZ,
     )
+    # Validated again so that an override is checked like a settings file.
+    return ControllerSettings.model_validate({**settings.model_dump(), **(overrides or {})})
 
 
 def _overshoots(errors: list[float], bands: list[float]) -> int:
@@ -126,15 +130,23 @@ def _overshoots(errors: list[float], bands: list[float]) -> int:
 
 
 def run_start(
-    scenario: Scenario, orientation: str, paradigm: str = "active", hold_s: float = 1.0, max_s: float = 8.0
+    scenario: Scenario,
+    orientation: str,
+    paradigm: str = "active",
+    hold_s: float = 1.0,
+    max_s: float = 8.0,
+    controller: dict | None = None,
 ) -> dict:
-    """One closed-loop run; returns its time to hold, final truth errors and overshoots."""
+    """One closed-loop run; returns its time to hold, final truth errors and overshoots.
+
+    ``controller`` overrides fields of the :class:`ControllerSettings` built for the scenario.
+    """
     world = World(scenario)
     camera = CameraSimulator(scenario, world)
     info = camera.camera_info()
     arm = ArmModel(scenario)
-    settings = controller_settings_for(scenario, orientation, paradigm)
-    controller = Controller(settings, info)
+    settings = controller_settings_for(scenario, orientation, paradigm, controller)
+    core = Controller(settings, info)
     d_ref = settings.proximity_distance_m if paradigm == "proximity" else settings.d_ref_m
     arm_dt = 1.0 / ARM_RATE_HZ
     camera_period_ns = round(1e9 / CAMERA_RATE_HZ)
@@ -147,7 +159,7 @@ def run_start(
     for k in range(round(max_s * ARM_RATE_HZ) + 1):
         now_ns = round(k * 1e9 * arm_dt)
         pose = arm.pose
-        controller.on_arm_state(
+        core.on_arm_state(
             ArmState(
                 header=Header(stamp_ns=now_ns, frame_id="base", seq=k),
                 position_m=pose.position_m,
@@ -164,8 +176,8 @@ def run_start(
             anchor = chest_anchor(
                 frame.keypoints_px, frame.keypoint_scores, frame.depth, info, Header(stamp_ns=now_ns, seq=k)
             )
-            controller.on_anchor(anchor)
-            command, status = controller.step(now_ns)
+            core.on_anchor(anchor)
+            command, status = core.step(now_ns)
             if command is not None:
                 if command.stop:
                     arm.hold()
@@ -196,14 +208,14 @@ def run_start(
             if hold_ns is not None and now_ns - hold_ns >= hold_s * 1e9:
                 break
         arm.step(arm_dt)
-    first = controller.first_valid_anchor_ns
+    first = core.first_valid_anchor_ns
     time_to_hold = None if hold_ns is None or first is None else (hold_ns - first) / 1e9
     return {
         "scenario": scenario.name,
         "subject_yaw_deg": scenario.subject.yaw_deg,
         "time_to_hold_s": time_to_hold,
         "final": final,
-        "held_at_end": controller.state is ControllerState.HOLD,
+        "held_at_end": core.state is ControllerState.HOLD,
         "overshoots": {name: _overshoots(errors[name], bands[name]) for name in errors},
         "states": states,
     }
@@ -214,12 +226,18 @@ def _percentile(values: list[float], q: float) -> float | None:
 
 
 def run_alignment(
-    n_starts: int, seed: int, orientation: str, paradigm: str = "active", arm: dict | None = None
+    n_starts: int,
+    seed: int,
+    orientation: str,
+    paradigm: str = "active",
+    arm: dict | None = None,
+    controller: dict | None = None,
 ) -> dict:
     """The benchmark over ``n_starts`` seeded random starts for one orientation law and paradigm.
 
     ``arm`` overrides fields of the simulated arm (``activevital.sim.scenario.Arm``), e.g.
-    ``{"max_speed_m_s": 0.5}``; the controller's limits follow the arm's.
+    ``{"max_speed_m_s": 0.5}``; the controller's limits follow the arm's. ``controller`` overrides
+    fields of the controller settings (e.g. ``{"max_step_m": 0.08}``).
 
     Returns
     -------
@@ -232,7 +250,10 @@ def run_alignment(
         raise ValueError(f"orientation must be 'normal' or 'translation', got {orientation!r}")
     if paradigm not in ("static", "proximity", "active"):
         raise ValueError(f"paradigm must be static, proximity or active, got {paradigm!r}")
-    runs = [run_start(scenario, orientation, paradigm) for scenario in random_starts(n_starts, seed, arm)]
+    runs = [
+        run_start(scenario, orientation, paradigm, controller=controller)
+        for scenario in random_starts(n_starts, seed, arm)
+    ]
     held = [r for r in runs if r["time_to_hold_s"] is not None]
     times = [r["time_to_hold_s"] for r in held]
     final_abs = {}
@@ -245,6 +266,7 @@ def run_alignment(
         "n_starts": n_starts,
         "seed": seed,
         "arm": dict(arm or {}),
+        "controller": dict(controller or {}),
         "time_to_hold_s": {
             "p95": _percentile(times, 95),
             "median": _percentile(times, 50),

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from activevital.common.errors import ConfigError, RecordingError
+from activevital.common.errors import ConfigError, DecodeError, RecordingError
 from activevital.common.keys import stream_of
 from activevital.common.messages import (
     ArmState,
@@ -79,7 +79,12 @@ def load_run(path: str | Path, robot_id: str | None = None) -> Run:
         attr = _WANTED.get(stream)
         if attr is None:
             continue
-        message = recorded.decode()
+        try:
+            message = recorded.decode()
+        except DecodeError as exc:
+            raise RecordingError(
+                f"{path}: {recorded.key} at log time {recorded.log_time_ns} ns: {exc}"
+            ) from None
         getattr(run, attr).append(message)
         if stream in ("radar/config", "radar/frames", "vision/chest", "controller/status"):
             run.order.append((stream, message))

@@ -45,7 +45,10 @@ class _Axis:
         if distance < 1e-12:
             self.velocity[:] = 0.0
             return
-        braking = math.sqrt(2.0 * self.max_accel * distance)
+        # Fastest speed from which braking by a*dt per step still stops at the target (the discrete
+        # form of sqrt(2 a d), which would overshoot by a step and creep back).
+        step = self.max_accel * dt
+        braking = step * (math.sqrt(0.25 + 2.0 * distance / (step * dt)) - 0.5)
         wanted = min(self.max_speed, braking)
         direction = error / distance
         desired = direction * wanted
@@ -143,11 +146,15 @@ class ArmModel:
         # First-order sections: white noise -> low-pass at 5 Hz -> minus its own low-pass at 0.5 Hz.
         a_low = math.exp(-2.0 * math.pi * _JITTER_HIGH_HZ * dt)
         a_high = math.exp(-2.0 * math.pi * _JITTER_LOW_HZ * dt)
-        self._jitter_low = a_low * self._jitter_low + math.sqrt(1.0 - a_low * a_low) * self._rng.standard_normal(3)
+        self._jitter_low = a_low * self._jitter_low + math.sqrt(
+            1.0 - a_low * a_low
+        ) * self._rng.standard_normal(3)
         self._jitter_high = a_high * self._jitter_high + (1.0 - a_high) * self._jitter_low
         band = self._jitter_low - self._jitter_high
         # A unit-variance 5 Hz process high-passed at 0.5 Hz keeps variance f_high / (f_low + f_high).
-        self._jitter_m = self._jitter_gain * band / math.sqrt(_JITTER_HIGH_HZ / (_JITTER_LOW_HZ + _JITTER_HIGH_HZ))
+        self._jitter_m = (
+            self._jitter_gain * band / math.sqrt(_JITTER_HIGH_HZ / (_JITTER_LOW_HZ + _JITTER_HIGH_HZ))
+        )
 
     def step(self, dt_s: float) -> Pose:
         """Advance by ``dt_s`` seconds and return the new (jittered) radar pose."""

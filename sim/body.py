@@ -103,11 +103,19 @@ class Torso:
         self.top_z_m = self.shoulder_z_m + _TOP_ABOVE_SHOULDER_M
         lateral = ANCHOR_BETA * shoulder_width_m
         if lateral >= self.a:
-            raise ValueError("the chest anchor falls outside the torso: shoulder width too large for its half width")
+            raise ValueError(
+                "the chest anchor falls outside the torso: shoulder width too large for its half width"
+            )
         front = self.b0 * (1.0 - (lateral / self.a) ** _EXPONENT) ** (1.0 / _EXPONENT)
         self.anchor_m = np.array([front, lateral, 0.0])
         # Gradient of |f/b|^p + |l/a|^p at the anchor; db/dz = 0 at z = 0.
-        grad = np.array([front ** (_EXPONENT - 1) / self.b0**_EXPONENT, lateral ** (_EXPONENT - 1) / self.a**_EXPONENT, 0.0])
+        grad = np.array(
+            [
+                front ** (_EXPONENT - 1) / self.b0**_EXPONENT,
+                lateral ** (_EXPONENT - 1) / self.a**_EXPONENT,
+                0.0,
+            ]
+        )
         self.anchor_normal = grad / np.linalg.norm(grad)
         # Dense unit-superellipse curve, for arc-length sampling.
         t = np.radians(np.linspace(*_SECTION_T_DEG, 20001))
@@ -135,8 +143,8 @@ class Torso:
         """
         if not 0.001 <= spacing_m <= 0.1:
             raise ValueError(f"spacing_m must be in [0.001, 0.1] m, got {spacing_m}")
-        n_s = max(4, int(round(self._arc[-1] / spacing_m)))
-        n_z = max(4, int(round((self.top_z_m - self.hip_z_m) / spacing_m)))
+        n_s = max(4, round(self._arc[-1] / spacing_m))
+        n_z = max(4, round((self.top_z_m - self.hip_z_m) / spacing_m))
         ds = self._arc[-1] / n_s
         dz = (self.top_z_m - self.hip_z_m) / n_z
         s = (np.arange(n_s) + 0.5) * ds
@@ -145,8 +153,12 @@ class Torso:
         unit_f = np.interp(s, self._arc, self._curve_f)
         # Tangent of the unit curve by central differences in arc length.
         h = 0.25 * ds
-        dl = (np.interp(s + h, self._arc, self._curve_l) - np.interp(s - h, self._arc, self._curve_l)) / (2 * h)
-        df = (np.interp(s + h, self._arc, self._curve_f) - np.interp(s - h, self._arc, self._curve_f)) / (2 * h)
+        dl = (np.interp(s + h, self._arc, self._curve_l) - np.interp(s - h, self._arc, self._curve_l)) / (
+            2 * h
+        )
+        df = (np.interp(s + h, self._arc, self._curve_f) - np.interp(s - h, self._arc, self._curve_f)) / (
+            2 * h
+        )
         zz, ss = np.meshgrid(z, np.arange(n_s), indexing="ij")
         zz, ss = zz.ravel(), ss.ravel()
         b = self.half_depth(zz)

@@ -8,12 +8,13 @@ Intrinsics [A]: square pixels, ``fx = (W / 2) / tan(hfov / 2)`` (69 degrees, a R
 camera), principal point at the image centre ``((W - 1) / 2, (H - 1) / 2)``, no distortion; depth is
 registered to colour.
 
-Depth [A]: the torso surface (the same World surface the radar sees, including breathing) is sampled
+Depth [A]: values are the optical z of the surface point (RealSense convention, not the ray length). The
+torso surface (the same World surface the radar sees, including breathing) is sampled
 densely once and splatted into a 2x2-pixel z-buffer per render (``numpy.minimum.at``); the sample
-spacing is chosen so that a 2-pixel footprint closes the surface down to 0.4 m. Behind the body, the
+spacing is chosen so that a 2-pixel footprint closes the surface down to 0.5 m. Behind the body, the
 back wall and the floor (z = 0) are ray-cast analytically. Noise: Gaussian with ``noise.depth_mm`` rms
 at 1 m growing with depth squared (stereo depth error); ``noise.depth_invalid_fraction`` of pixels
-drop out at random, and pixels at depth jumps over 0.1 m (silhouettes) are invalid, as stereo cameras
+drop out at random, and both pixels of a depth jump over 0.1 m (silhouettes) are invalid, as stereo cameras
 lose them; depth beyond ``max_depth_m`` is 0.
 
 Colour [A]: Lambert-shaded torso (a shirt colour) over a grey room; head, arms and legs are drawn as
@@ -42,7 +43,7 @@ from .scenario import Scenario
 from .world import World
 
 _NOISE_STREAM = 0x43414D
-_MIN_RANGE_M = 0.4
+_MIN_RANGE_M = 0.5
 _EDGE_JUMP_M = 0.1
 _SHIRT_BGR = np.array([150.0, 90.0, 60.0])
 _SKIN_BGR = (120, 150, 200)
@@ -95,6 +96,9 @@ class CameraSimulator:
         self.cy = 0.5 * (cam.height - 1)
         spacing = 1.8 * _MIN_RANGE_M / self.fx
         self._surface = self.world.surface(self.world.torso.sample(min(0.1, max(0.001, spacing))))
+        self._rest_points = self._surface.rest_positions_m.astype(np.float32)
+        self._normals = self._surface.normals.astype(np.float32)
+        self._anterior = self.world.anterior_axis.astype(np.float32)
         self._offset = np.asarray(cam.offset_m, float)
         self._u = (np.arange(cam.width) - self.cx) / self.fx
         self._v = (np.arange(cam.height) - self.cy) / self.fy
@@ -155,15 +159,21 @@ class CameraSimulator:
             raise ValueError(f"t_s must be finite, got {t_s}")
         cam = self.scenario.camera
         noise = self.scenario.noise
-        rng = np.random.default_rng([self.scenario.seed, _NOISE_STREAM, int(round(abs(t_s) * 1e6))])
+        rng = np.random.default_rng([self.scenario.seed, _NOISE_STREAM, round(abs(t_s) * 1e6)])
         pose = self.camera_pose(radar_pose)
         rotation = self.optical_rotation(pose)
         height, width = self.height, self.width
         room = self._room_depth(pose, rotation)
 
         surface = self._surface
-        points = (surface.positions_m(t_s) - pose.position()) @ rotation
-        normals = surface.normals @ rotation
+        origin = (self.world.body_offset_m(t_s) - pose.position()).astype(np.float32)
+        points = (
+            self._rest_points
+            + origin
+            + surface.displacement_m(t_s).astype(np.float32)[:, None] * self._anterior
+        )
+        points = points @ rotation.astype(np.float32)
+        normals = self._normals @ rotation.astype(np.float32)
         facing = np.einsum("ij,ij->i", normals, points) < 0.0
         points, normals = points[facing], normals[facing]
         z = points[:, 2]
@@ -172,7 +182,7 @@ class CameraSimulator:
         u = np.floor(self.fx * points[:, 0] / z + self.cx).astype(np.int64)
         v = np.floor(self.fy * points[:, 1] / z + self.cy).astype(np.int64)
         shade = np.clip(-np.einsum("ij,ij->i", normals, points) / z, 0.2, 1.0)
-        zbuf = np.full(height * width, np.inf)
+        zbuf = np.full(height * width, np.inf, np.float32)
         splats = []
         for du in (0, 1):
             for dv in (0, 1):
@@ -188,36 +198,40 @@ class CameraSimulator:
         self._draw_limbs(color, keypoints_px, self.world.keypoints_3d(t_s), radar_pose)
         flat_color = color.reshape(-1, 3)
         for index, depth_values, shade_values in splats:
-            nearest = depth_values <= zbuf[index] + 1e-9
+            nearest = depth_values <= zbuf[index]
             flat_color[index[nearest]] = (shade_values[nearest, None] * _SHIRT_BGR).astype(np.uint8)
 
-        depth_m = np.where(body, zbuf.reshape(height, width), room)
-        sigma = 1e-3 * noise.depth_mm * depth_m**2
-        finite = np.isfinite(depth_m)
-        noisy = np.where(finite, depth_m + sigma * rng.standard_normal((height, width)) * finite, 0.0)
-        valid = finite & (depth_m < cam.max_depth_m) & (rng.random((height, width)) >= noise.depth_invalid_fraction)
-        jump = np.zeros((height, width), bool)
-        filled = np.where(finite, depth_m, 1e3)
-        jump[:, 1:] |= np.abs(np.diff(filled, axis=1)) > _EDGE_JUMP_M
-        jump[1:, :] |= np.abs(np.diff(filled, axis=0)) > _EDGE_JUMP_M
-        valid &= ~jump
+        # Pixels that see nothing get the far limit, so every array below stays finite.
+        depth_m = np.minimum(np.where(body, zbuf.reshape(height, width), room), 1e3).astype(np.float32)
+        valid = depth_m < cam.max_depth_m
+        valid &= rng.random((height, width), dtype=np.float32) >= noise.depth_invalid_fraction
+        jump = np.abs(np.diff(depth_m, axis=1)) > _EDGE_JUMP_M
+        valid[:, 1:] &= ~jump
+        valid[:, :-1] &= ~jump
+        jump = np.abs(np.diff(depth_m, axis=0)) > _EDGE_JUMP_M
+        valid[1:, :] &= ~jump
+        valid[:-1, :] &= ~jump
+        sigma = np.float32(1e-3 * noise.depth_mm) * depth_m * depth_m
+        noisy = depth_m + sigma * rng.standard_normal((height, width), dtype=np.float32)
         depth = np.where(valid, np.clip(np.rint(noisy / cam.depth_scale_m), 1, 65535), 0).astype(np.uint16)
 
         keypoints, scores = self._keypoints(keypoints_px, rng, t_s, radar_pose)
         return CameraFrame(color_bgr=color, depth=depth, keypoints_px=keypoints, keypoint_scores=scores)
 
-    def _draw_limbs(self, color: np.ndarray, pixels: np.ndarray, points_m: np.ndarray, radar_pose: Pose) -> None:
+    def _draw_limbs(
+        self, color: np.ndarray, pixels: np.ndarray, points_m: np.ndarray, radar_pose: Pose
+    ) -> None:
         _, z = self.project(points_m, radar_pose)
         if not (z > 0.05).all() or not np.isfinite(pixels).all():
             return
         scale = self.fx / float(np.median(z))
-        thickness = max(1, int(round(0.08 * scale)))
+        thickness = max(1, round(0.08 * scale))
         for a, b in _LIMBS:
-            pa = tuple(int(round(c)) for c in np.clip(pixels[a], -1e4, 1e4))
-            pb = tuple(int(round(c)) for c in np.clip(pixels[b], -1e4, 1e4))
+            pa = tuple(round(c) for c in np.clip(pixels[a], -1e4, 1e4))
+            pb = tuple(round(c) for c in np.clip(pixels[b], -1e4, 1e4))
             cv2.line(color, pa, pb, _LIMB_BGR, thickness)
-        head = tuple(int(round(c)) for c in np.clip(pixels[0], -1e4, 1e4))
-        cv2.circle(color, head, max(1, int(round(0.1 * scale))), _SKIN_BGR, -1)
+        head = tuple(round(c) for c in np.clip(pixels[0], -1e4, 1e4))
+        cv2.circle(color, head, max(1, round(0.1 * scale)), _SKIN_BGR, -1)
 
     def _keypoints(
         self, pixels: np.ndarray, rng: np.random.Generator, t_s: float, radar_pose: Pose
@@ -228,7 +242,12 @@ class CameraSimulator:
         scores = rng.uniform(0.75, 0.95, len(pixels))
         dropped = rng.random(len(pixels)) < noise.keypoint_dropout
         outside = ~np.isfinite(noisy).all(axis=1) | (z <= 0.05)
-        outside |= (noisy[:, 0] < 0) | (noisy[:, 0] > self.width - 1) | (noisy[:, 1] < 0) | (noisy[:, 1] > self.height - 1)
+        outside |= (
+            (noisy[:, 0] < 0)
+            | (noisy[:, 0] > self.width - 1)
+            | (noisy[:, 1] < 0)
+            | (noisy[:, 1] > self.height - 1)
+        )
         scores[dropped | outside] = 0.0
         noisy = np.where(np.isfinite(noisy), noisy, 0.0)
         return noisy.astype(np.float32), scores.astype(np.float32)

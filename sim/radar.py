@@ -133,13 +133,17 @@ class RadarSimulator:
         Chirp configuration; ``radar_preset(scenario.radar.preset)`` when None. Real samples only.
     """
 
-    def __init__(self, scenario: Scenario, world: World | None = None, config: RadarConfig | None = None) -> None:
+    def __init__(
+        self, scenario: Scenario, world: World | None = None, config: RadarConfig | None = None
+    ) -> None:
         self.scenario = scenario
         self.world = world if world is not None else World(scenario)
         self.config = config if config is not None else radar_preset(scenario.radar.preset)
         cfg = self.config
         if cfg.complex_iq or cfg.sample_dtype != "int16":
-            raise ConfigError("the radar simulator synthesises real int16 samples: set complex_iq false, sample_dtype int16")
+            raise ConfigError(
+                "the radar simulator synthesises real int16 samples: set complex_iq false, sample_dtype int16"
+            )
         settings = scenario.radar
         self._f0_hz = cfg.start_frequency_hz + cfg.slope_hz_per_s * cfg.adc_start_s
         self._k = 2.0 * math.pi / cfg.wavelength_m
@@ -157,7 +161,10 @@ class RadarSimulator:
         self._points_m = np.zeros((0, 3))
         self._points_rcs_root = np.zeros(0)
         if clutter.chair:
-            chair = np.asarray(scenario.subject.chest_position_m) - clutter.chair_distance_m * self.world.anterior_axis
+            chair = (
+                np.asarray(scenario.subject.chest_position_m)
+                - clutter.chair_distance_m * self.world.anterior_axis
+            )
             self._points_m = chair[None, :]
             self._points_rcs_root = np.array([math.sqrt(clutter.chair_rcs_m2)])
         self._walls: list[tuple[np.ndarray, float]] = []
@@ -201,9 +208,13 @@ class RadarSimulator:
             k * self._facet_size_z[visible] * sin_z / np.pi
         )
         amplitude = (
-            self._gamma * (k / math.sqrt(math.pi)) * self._facet_area[visible] * cos_theta * specular
-        ) * self._beam(rotation[:, 0], unit) / (rng * rng)
-        radial_change = np.zeros_like(rng) if delta_m is None else np.einsum("ij,ij->i", delta_m[visible], unit)
+            (self._gamma * (k / math.sqrt(math.pi)) * self._facet_area[visible] * cos_theta * specular)
+            * self._beam(rotation[:, 0], unit)
+            / (rng * rng)
+        )
+        radial_change = (
+            np.zeros_like(rng) if delta_m is None else np.einsum("ij,ij->i", delta_m[visible], unit)
+        )
         return amplitude, rng, radial_change, unit, visible
 
     def _room_scatterers(self, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -274,26 +285,35 @@ class RadarSimulator:
         tau = 2.0 * rng / _C
         beat = cfg.slope_hz_per_s * tau
         response = if_filter_response(cfg, beat)
-        base_phase = 2.0 * math.pi * (self._f0_hz * tau - 0.5 * cfg.slope_hz_per_s * tau * tau) + np.angle(response)
+        base_phase = 2.0 * math.pi * (self._f0_hz * tau - 0.5 * cfg.slope_hz_per_s * tau * tau) + np.angle(
+            response
+        )
         # The receivers' extra delay also shifts the beat frequency; its phase is exact at the sampled
         # sweep's centre and off by under 0.06 rad at the chirp's ends.
-        rx_phase = (-2.0 * math.pi * cfg.center_frequency_hz * cfg.rx_spacing_m / _C) * np.outer(self._rx, rx_sine)
+        rx_phase = (-2.0 * math.pi * cfg.center_frequency_hz * cfg.rx_spacing_m / _C) * np.outer(
+            self._rx, rx_sine
+        )
         phase = np.mod(base_phase[None, :] + rx_phase, 2.0 * math.pi)
         magnitude = amplitude * np.abs(response)
         w_re = (magnitude * np.cos(phase)).astype(np.float32)
         w_im = (magnitude * np.sin(phase)).astype(np.float32)
-        weights = np.concatenate([w_re, w_im, w_re * dphase_per_chirp.astype(np.float32), w_im * dphase_per_chirp.astype(np.float32)])
-        omega = (2.0 * math.pi * beat / cfg.sample_rate_hz).astype(np.float32)
         # Products in blocks of _BLOCK scatterers: each block's matrix product stays below OpenBLAS's
         # threading threshold, so a busy machine does not thrash threads on these small products.
-        blocks = -(-len(omega) // _BLOCK)
-        pad = blocks * _BLOCK - len(omega)
-        omega = np.pad(omega, (0, pad))
-        weights = np.pad(weights, ((0, 0), (0, pad))).reshape(len(weights), blocks, _BLOCK).transpose(1, 0, 2)
-        fast = np.outer(omega, self._n).reshape(blocks, _BLOCK, -1)
+        count = len(beat)
+        blocks = -(-count // _BLOCK)
+        nrx = cfg.num_rx
+        step = dphase_per_chirp.astype(np.float32)
+        weights = np.zeros((4 * nrx, blocks * _BLOCK), np.float32)
+        weights[:nrx, :count] = w_re
+        weights[nrx : 2 * nrx, :count] = w_im
+        weights[2 * nrx : 3 * nrx, :count] = w_re * step
+        weights[3 * nrx :, :count] = w_im * step
+        weights = weights.reshape(4 * nrx, blocks, _BLOCK).transpose(1, 0, 2)
+        omega = np.zeros(blocks * _BLOCK, np.float32)
+        omega[:count] = 2.0 * math.pi * beat / cfg.sample_rate_hz
+        fast = (omega[:, None] * self._n[None, :]).reshape(blocks, _BLOCK, -1)
         cos_part = np.matmul(weights, np.cos(fast)).sum(axis=0)
         sin_part = np.matmul(weights, np.sin(fast)).sum(axis=0)
-        nrx = cfg.num_rx
         real = cos_part[:nrx] - sin_part[nrx : 2 * nrx]
         imag = sin_part[:nrx] + cos_part[nrx : 2 * nrx]
         imag_ramp = sin_part[2 * nrx : 3 * nrx] + cos_part[3 * nrx :]
@@ -304,7 +324,9 @@ class RadarSimulator:
             - self._chirp[None, :, None] * imag_ramp[:, None, :]
         )
 
-    def _scene(self, t_s: float, pose: Pose, rest: bool = False, body_only: bool = False) -> tuple[np.ndarray, ...]:
+    def _scene(
+        self, t_s: float, pose: Pose, rest: bool = False, body_only: bool = False
+    ) -> tuple[np.ndarray, ...]:
         """Amplitude, range, phase step per chirp and receiver sine of every scatterer of a frame."""
         facets = self._facets
         if rest:
@@ -313,9 +335,9 @@ class RadarSimulator:
             cfg = self.config
             t_last = t_s + (cfg.chirps_per_frame - 1) * cfg.chirp_repetition_s
             positions = facets.positions_m(t_s)
-            delta = (facets.displacement_m(t_last) - facets.displacement_m(t_s))[:, None] * self.world.anterior_axis + (
-                self.world.body_offset_m(t_last) - self.world.body_offset_m(t_s)
-            )
+            delta = (facets.displacement_m(t_last) - facets.displacement_m(t_s))[
+                :, None
+            ] * self.world.anterior_axis + (self.world.body_offset_m(t_last) - self.world.body_offset_m(t_s))
         if not (rest or self.scenario.subject.present):
             positions, delta = positions[:0], delta[:0]
         amp_b, rng_b, radial_b, unit_b, _ = self._body_scatterers(positions, delta, pose)
@@ -344,13 +366,15 @@ class RadarSimulator:
         amp, rng, dphase, rx_sine = self._scene(0.0, pose, rest=True, body_only=True)
         chirp_phase = np.zeros(cfg.chirps_per_frame)
         tau = 2.0 * rng / _C
-        carrier = np.exp(1j * 2.0 * math.pi * self._f0_hz * tau) * if_filter_response(cfg, cfg.slope_hz_per_s * tau)
+        carrier = np.exp(1j * 2.0 * math.pi * self._f0_hz * tau) * if_filter_response(
+            cfg, cfg.slope_hz_per_s * tau
+        )
         chest_amplitude = float(abs(np.sum(amp * carrier)))
         self._leakage_amplitude = chest_amplitude * 10.0 ** (self.scenario.radar.leakage_db / 20.0)
         chest = self._synthesise(amp, rng, dphase, rx_sine, chirp_phase)[0, 0].astype(float)
         window = np.hanning(cfg.samples_per_chirp)
         spectrum = np.abs(np.fft.rfft(window * (chest - chest.mean()))) ** 2
-        centre = int(round(_REFERENCE_RANGE_M / cfg.range_bin_m))
+        centre = round(_REFERENCE_RANGE_M / cfg.range_bin_m)
         signal_power = float(spectrum[max(centre - 3, 0) : centre + 4].max())
         noise_power = signal_power / 10.0 ** (self.scenario.radar.snr_db / 10.0)
         self._noise_sigma = math.sqrt(noise_power / float(np.sum(window * window)))

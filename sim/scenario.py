@@ -64,7 +64,10 @@ class Heart(_Section):
         default=40.0, ge=0.0, le=200.0, description="[ms] standard deviation of the inter-beat intervals"
     )
     bcg_mm: float = Field(
-        default=0.04, ge=0.0, le=1.0, description="[mm] peak-to-peak whole-body ballistocardiographic motion [A]"
+        default=0.04,
+        ge=0.0,
+        le=1.0,
+        description="[mm] peak-to-peak whole-body ballistocardiographic motion [A]",
     )
 
 
@@ -89,65 +92,118 @@ class Subject(_Section):
     chest_position_m: Vec3 = Field(
         default=(1.0, 0.0, 1.05), description="[m] the chest anchor on the torso surface, base frame"
     )
-    yaw_deg: float = Field(default=0.0, ge=-180.0, le=180.0, description="[deg] torso rotation about +z, 0 faces the robot")
-    pitch_deg: float = Field(default=0.0, ge=-45.0, le=45.0, description="[deg] lean back (positive tilts the chest up)")
+    yaw_deg: float = Field(
+        default=0.0, ge=-180.0, le=180.0, description="[deg] torso rotation about +z, 0 faces the robot"
+    )
+    pitch_deg: float = Field(
+        default=0.0, ge=-45.0, le=45.0, description="[deg] lean back (positive tilts the chest up)"
+    )
     breathing: Breathing = Field(default_factory=Breathing)
     heart: Heart = Field(default_factory=Heart)
     movements: list[Movement] = Field(default_factory=list, description="[-] scripted body movements")
     random_movements_per_min: float = Field(
         default=0.0, ge=0.0, le=30.0, description="[1/min] rate of extra Poisson-timed body movements [A]"
     )
-    sway_mm: float = Field(default=0.5, ge=0.0, le=20.0, description="[mm] rms postural sway below 0.05 Hz, per axis [A]")
+    sway_mm: float = Field(
+        default=0.5, ge=0.0, le=20.0, description="[mm] rms postural sway below 0.05 Hz, per axis [A]"
+    )
     shoulder_width_m: float = Field(
         default=0.36, gt=0.2, le=0.6, description="[m] distance between the shoulder keypoints [A]"
     )
     shoulder_to_hip_m: float = Field(
-        default=0.5, gt=0.25, le=0.8, description="[m] vertical distance between shoulder and hip keypoints [A]"
+        default=0.5,
+        gt=0.25,
+        le=0.8,
+        description="[m] vertical distance between shoulder and hip keypoints [A]",
     )
-    torso_half_width_m: float = Field(default=0.16, gt=0.08, le=0.3, description="[m] half width of the torso section")
-    torso_half_depth_m: float = Field(default=0.10, gt=0.05, le=0.2, description="[m] half depth of the torso section")
+    torso_half_width_m: float = Field(
+        default=0.16, gt=0.08, le=0.3, description="[m] half width of the torso section"
+    )
+    torso_half_depth_m: float = Field(
+        default=0.10, gt=0.05, le=0.2, description="[m] half depth of the torso section"
+    )
 
 
 class RadarSettings(_Section):
     """Which chirp configuration, how much noise, and the scattering model's knobs."""
 
-    preset: Literal["paper", "band_consistent"] = Field(default="paper", description="[enum] radar_preset() name")
+    preset: Literal["paper", "band_consistent"] = Field(
+        default="paper", description="[enum] radar_preset() name"
+    )
     snr_db: float = Field(
-        default=20.0, ge=-20.0, le=80.0, description="[dB] chest-bin SNR at 1 m, normal incidence, after the range FFT"
+        default=20.0,
+        ge=-20.0,
+        le=80.0,
+        description="[dB] chest-bin SNR at 1 m, normal incidence, after the range FFT",
     )
-    phase_noise_mrad: float = Field(default=2.0, ge=0.0, le=100.0, description="[mrad] rms common phase jitter per chirp")
+    phase_noise_mrad: float = Field(
+        default=2.0, ge=0.0, le=100.0, description="[mrad] rms common phase jitter per chirp"
+    )
     leakage_db: float = Field(
-        default=10.0, ge=-60.0, le=60.0, description="[dB] Tx-to-Rx leakage amplitude relative to the 1 m chest return"
+        default=10.0,
+        ge=-60.0,
+        le=60.0,
+        description="[dB] Tx-to-Rx leakage amplitude relative to the 1 m chest return",
     )
-    beamwidth_deg: float = Field(default=80.0, gt=5.0, le=180.0, description="[deg] one-way half-power beamwidth")
-    facet_size_m: float = Field(default=0.016, ge=0.008, le=0.04, description="[m] edge of the torso's scattering facets")
-    skin_power_reflectivity: float = Field(default=0.38, gt=0.0, le=1.0, description="[-] |Gamma|^2 of skin at 60 GHz")
+    beamwidth_deg: float = Field(
+        default=80.0, gt=5.0, le=180.0, description="[deg] one-way half-power beamwidth"
+    )
+    facet_size_m: float = Field(
+        default=0.016, ge=0.008, le=0.04, description="[m] edge of the torso's scattering facets"
+    )
+    skin_power_reflectivity: float = Field(
+        default=0.38, gt=0.0, le=1.0, description="[-] |Gamma|^2 of skin at 60 GHz"
+    )
 
 
 class Clutter(_Section):
     """Static scatterers of the room."""
 
     chair: bool = Field(default=True, description="[-] a chair back behind the subject")
-    chair_distance_m: float = Field(default=0.35, gt=0.1, le=2.0, description="[m] chair back behind the chest anchor")
-    chair_rcs_m2: float = Field(default=0.05, gt=0.0, le=10.0, description="[m^2] radar cross-section of the chair back")
-    back_wall_x_m: float | None = Field(default=3.5, gt=0.5, description="[m] plane x = this, facing the robot; None: no wall")
+    chair_distance_m: float = Field(
+        default=0.35, gt=0.1, le=2.0, description="[m] chair back behind the chest anchor"
+    )
+    chair_rcs_m2: float = Field(
+        default=0.05, gt=0.0, le=10.0, description="[m^2] radar cross-section of the chair back"
+    )
+    back_wall_x_m: float | None = Field(
+        default=3.5, gt=0.5, description="[m] plane x = this, facing the robot; None: no wall"
+    )
     side_wall_y_m: float | None = Field(default=-2.0, description="[m] plane y = this; None: no wall")
-    wall_reflectivity: float = Field(default=0.5, ge=0.0, le=1.0, description="[-] amplitude reflection coefficient of walls")
+    wall_reflectivity: float = Field(
+        default=0.5, ge=0.0, le=1.0, description="[-] amplitude reflection coefficient of walls"
+    )
 
 
 class Arm(_Section):
     """Start pose and limits of the radar mount."""
 
-    start_position_m: Vec3 = Field(default=(0.0, 0.0, 1.05), description="[m] radar position at start, base frame")
+    start_position_m: Vec3 = Field(
+        default=(0.0, 0.0, 1.05), description="[m] radar position at start, base frame"
+    )
     start_yaw_deg: float = Field(default=0.0, ge=-180.0, le=180.0, description="[deg] boresight yaw at start")
-    start_pitch_deg: float = Field(default=0.0, ge=-60.0, le=60.0, description="[deg] boresight pitch at start (down positive)")
+    start_pitch_deg: float = Field(
+        default=0.0, ge=-60.0, le=60.0, description="[deg] boresight pitch at start (down positive)"
+    )
     max_speed_m_s: float = Field(default=0.25, gt=0.0, le=2.0, description="[m/s] translational speed limit")
-    max_accel_m_s2: float = Field(default=0.5, gt=0.0, le=20.0, description="[m/s^2] translational acceleration limit")
-    max_angular_speed_deg_s: float = Field(default=45.0, gt=0.0, le=720.0, description="[deg/s] yaw and pitch rate limit")
-    max_angular_accel_deg_s2: float = Field(default=90.0, gt=0.0, le=7200.0, description="[deg/s^2] yaw and pitch acceleration limit")
-    workspace_min_m: Vec3 = Field(default=(-0.3, -0.7, 0.4), description="[m] lower corner of the reachable box")
-    workspace_max_m: Vec3 = Field(default=(0.7, 0.7, 1.6), description="[m] upper corner of the reachable box")
-    jitter_mm: float = Field(default=0.02, ge=0.0, le=5.0, description="[mm] rms tracking jitter per axis, 0.5-5 Hz")
+    max_accel_m_s2: float = Field(
+        default=0.5, gt=0.0, le=20.0, description="[m/s^2] translational acceleration limit"
+    )
+    max_angular_speed_deg_s: float = Field(
+        default=45.0, gt=0.0, le=720.0, description="[deg/s] yaw and pitch rate limit"
+    )
+    max_angular_accel_deg_s2: float = Field(
+        default=90.0, gt=0.0, le=7200.0, description="[deg/s^2] yaw and pitch acceleration limit"
+    )
+    workspace_min_m: Vec3 = Field(
+        default=(-0.3, -0.7, 0.4), description="[m] lower corner of the reachable box"
+    )
+    workspace_max_m: Vec3 = Field(
+        default=(0.7, 0.7, 1.6), description="[m] upper corner of the reachable box"
+    )
+    jitter_mm: float = Field(
+        default=0.02, ge=0.0, le=5.0, description="[mm] rms tracking jitter per axis, 0.5-5 Hz"
+    )
 
 
 class Camera(_Section):
@@ -157,7 +213,8 @@ class Camera(_Section):
     height: int = Field(default=240, ge=32, le=1080, description="[px] image height")
     hfov_deg: float = Field(default=69.0, gt=10.0, lt=170.0, description="[deg] horizontal field of view")
     offset_m: Vec3 = Field(
-        default=(0.0, 0.0, 0.06), description="[m] camera centre relative to the radar, mount frame (forward, left, up)"
+        default=(0.0, 0.0, 0.06),
+        description="[m] camera centre relative to the radar, mount frame (forward, left, up)",
     )
     depth_scale_m: float = Field(default=0.001, gt=0.0, le=0.1, description="[m] metres per depth unit")
     max_depth_m: float = Field(default=6.0, gt=0.2, le=60.0, description="[m] depth beyond this is invalid")
@@ -166,10 +223,18 @@ class Camera(_Section):
 class Noise(_Section):
     """Camera-side noise."""
 
-    keypoint_px: float = Field(default=2.0, ge=0.0, le=100.0, description="[px] rms keypoint position noise per axis")
-    keypoint_dropout: float = Field(default=0.02, ge=0.0, le=1.0, description="[-] probability that a keypoint drops out")
-    depth_mm: float = Field(default=5.0, ge=0.0, le=500.0, description="[mm] rms depth noise at 1 m (grows with depth^2)")
-    depth_invalid_fraction: float = Field(default=0.01, ge=0.0, le=1.0, description="[-] fraction of random invalid pixels")
+    keypoint_px: float = Field(
+        default=2.0, ge=0.0, le=100.0, description="[px] rms keypoint position noise per axis"
+    )
+    keypoint_dropout: float = Field(
+        default=0.02, ge=0.0, le=1.0, description="[-] probability that a keypoint drops out"
+    )
+    depth_mm: float = Field(
+        default=5.0, ge=0.0, le=500.0, description="[mm] rms depth noise at 1 m (grows with depth^2)"
+    )
+    depth_invalid_fraction: float = Field(
+        default=0.01, ge=0.0, le=1.0, description="[-] fraction of random invalid pixels"
+    )
 
 
 class Scenario(_Section):
@@ -257,15 +322,23 @@ def load_scenario(name_or_path: str | pathlib.Path) -> Scenario:
         The file is missing or not JSON, or a key is unknown or out of range (the message names the file
         and the key path).
     """
-    if isinstance(name_or_path, str) and name_or_path in _BUILTINS and not pathlib.Path(name_or_path).exists():
+    if (
+        isinstance(name_or_path, str)
+        and name_or_path in _BUILTINS
+        and not pathlib.Path(name_or_path).exists()
+    ):
         return scenario_from_dict(_BUILTINS[name_or_path], f"built-in scenario '{name_or_path}'")
     path = pathlib.Path(name_or_path)
     if not path.is_file():
-        raise ConfigError(f"{path}: no such scenario file, and not a built-in scenario ({', '.join(builtin_scenarios())})")
+        raise ConfigError(
+            f"{path}: no such scenario file, and not a built-in scenario ({', '.join(builtin_scenarios())})"
+        )
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as error:
-        raise ConfigError(f"{path}: not valid JSON: {error.msg} at line {error.lineno} column {error.colno}") from None
+        raise ConfigError(
+            f"{path}: not valid JSON: {error.msg} at line {error.lineno} column {error.colno}"
+        ) from None
     except (OSError, UnicodeDecodeError) as error:
         raise ConfigError(f"{path}: cannot read the scenario file: {error}") from None
     return scenario_from_dict(data, str(path))
@@ -316,7 +389,11 @@ def random_scenarios(n: int, seed: int, duration_s: float = 75.0) -> list[Scenar
     scenarios = []
     for index in range(n):
         subject = {
-            "chest_position_m": [draw("chest_position_m.x"), draw("chest_position_m.y"), draw("chest_position_m.z")],
+            "chest_position_m": [
+                draw("chest_position_m.x"),
+                draw("chest_position_m.y"),
+                draw("chest_position_m.z"),
+            ],
             "yaw_deg": draw("yaw_deg"),
             "breathing": {
                 "rate_bpm": draw("breathing.rate_bpm"),

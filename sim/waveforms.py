@@ -63,7 +63,7 @@ class BreathingWaveform:
 
     def __init__(self, settings: Breathing, rng: np.random.Generator, t_end_s: float) -> None:
         mean_interval = 60.0 / settings.rate_bpm
-        n = int(math.ceil((t_end_s + 4.0 * mean_interval) / (mean_interval * 0.5))) + 4
+        n = math.ceil((t_end_s + 4.0 * mean_interval) / (mean_interval * 0.5)) + 4
         sigma = math.sqrt(math.log(1.0 + settings.rate_variability**2))
         intervals = mean_interval * np.exp(sigma * _ar1_normal(rng, n, _AR_BREATH) - 0.5 * sigma * sigma)
         intervals = np.clip(intervals, 0.35 * mean_interval, 3.0 * mean_interval)
@@ -137,7 +137,7 @@ class HeartWaveform:
         sdnn = settings.hrv_sdnn_ms * 1e-3
         rsa = sdnn / rr0  # RSA share: variance sdnn^2 / 2 [A]
         noise_sd = sdnn / math.sqrt(2.0)
-        n = int(math.ceil((t_end_s + 4.0) / (rr0 * 0.5))) + 8
+        n = math.ceil((t_end_s + 4.0) / (rr0 * 0.5)) + 8
         ar = _ar1_normal(rng, n, _AR_HEART)
         beats = [-rng.uniform(0.0, 1.0) * rr0 - _TEMPLATE_SUPPORT_S]
         i = 0

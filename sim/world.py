@@ -136,11 +136,18 @@ class World:
         self.breathing = BreathingWaveform(subject.breathing, np.random.default_rng([seed, 1]), duration)
         self.heart = HeartWaveform(subject.heart, self.breathing, np.random.default_rng([seed, 2]), duration)
         self.torso = Torso(
-            subject.torso_half_width_m, subject.torso_half_depth_m, subject.shoulder_width_m, subject.shoulder_to_hip_m
+            subject.torso_half_width_m,
+            subject.torso_half_depth_m,
+            subject.shoulder_width_m,
+            subject.shoulder_to_hip_m,
         )
-        self.body_rotation = rot_z(math.pi + math.radians(subject.yaw_deg)) @ rot_y(-math.radians(subject.pitch_deg))
+        self.body_rotation = rot_z(math.pi + math.radians(subject.yaw_deg)) @ rot_y(
+            -math.radians(subject.pitch_deg)
+        )
         self.anterior_axis = self.body_rotation[:, 0].copy()
-        self.torso_origin_m = np.asarray(subject.chest_position_m, float) - self.body_rotation @ self.torso.anchor_m
+        self.torso_origin_m = (
+            np.asarray(subject.chest_position_m, float) - self.body_rotation @ self.torso.anchor_m
+        )
         self._normal = self.body_rotation @ self.torso.anchor_normal
         self._keypoints_rest = self.torso.keypoints_m() @ self.body_rotation.T + self.torso_origin_m
         anchor_samples = SurfaceSamples(

@@ -409,3 +409,12 @@ def test_workspace_limit_makes_the_orbit_stop_at_its_edge():
     assert arm.position[1] >= -0.62 - 1e-9
     assert abs(records[-1][3][1]) < 0.01 and abs(records[-1][3][0] - 0.8) < 0.01
     assert any("workspace" in r[2].clipped for r in records)
+
+
+def test_an_estopped_arm_gets_no_commands():
+    arm = KinematicArm([0.0, 0.0, 1.2])
+    controller = Controller(ControllerSettings(), CAMERA)
+    controller.on_arm_state(arm.state(0).model_copy(update={"estopped": True}))
+    controller.on_anchor(see_chest(arm, np.array([1.2, 0.2, 1.2]), facing_normal(0.0), 0))
+    command, status = controller.step(1)
+    assert command is None and status.state is ControllerState.APPROACH and not status.arm_moving

@@ -138,7 +138,7 @@ def test_bridge_driver_forwards_gates_and_reports_state():
 
     # Older than 0.2 s by the arm's clock, or out of order: refused and counted.
     assert not arm.on_command(command(700_000_000, 2))
-    assert not arm.on_command(command(990_000_000, 1))
+    assert not arm.on_command(command(940_000_000, 5))  # older than the accepted one
     assert arm.gate.rejected == {"stale": 1, "out_of_order": 1}
 
     # The arm moves 1 cm in 20 ms: 0.5 m/s by finite difference.

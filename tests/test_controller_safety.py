@@ -74,10 +74,13 @@ def test_estop_latch_holds_until_a_newer_clear():
 
 def test_command_gate_refuses_old_and_out_of_order_commands():
     gate = safety.CommandGate(max_age_s=0.1)
-    assert gate.admit(command(1_000_000_000, seq=1), arm_now_ns=1_100_000_000)  # exactly 0.1 s old
-    assert not gate.admit(command(1_000_000_000, seq=2), arm_now_ns=1_100_000_001)
-    assert not gate.admit(command(1_090_000_000, seq=1), arm_now_ns=1_100_000_000)
+    assert gate.admit(command(1_000_000_000, seq=7), arm_now_ns=1_100_000_000)  # exactly 0.1 s old
+    assert not gate.admit(command(1_000_000_000, seq=8), arm_now_ns=1_100_000_001)  # 1 ns too old
+    assert not gate.admit(command(990_000_000, seq=9), arm_now_ns=1_050_000_000)  # older than the last
+    assert not gate.admit(command(1_000_000_000, seq=7), arm_now_ns=1_050_000_000)  # a repeat
+    # A restarted controller: seq back to 0, newer stamp: obeyed.
+    assert gate.admit(command(1_040_000_000, seq=0), arm_now_ns=1_050_000_000)
     assert gate.admit(command(0, seq=0, stop=True), arm_now_ns=1_100_000_000)
-    assert gate.rejected == {"stale": 1, "out_of_order": 1} and gate.rejected_total == 2
+    assert gate.rejected == {"stale": 1, "out_of_order": 2} and gate.rejected_total == 3
     with pytest.raises(ValueError):
         safety.CommandGate(max_age_s=0.0)

@@ -13,14 +13,23 @@ from activevital.sim.geometry import Pose
 from activevital.sim.radar import RadarSimulator, if_filter_response
 from activevital.sim.scenario import Scenario, load_scenario, radar_preset
 
-QUIET_BODY = {"breathing": {"depth_mm": 0.0}, "heart": {"displacement_mm": 0.0, "bcg_mm": 0.0}, "sway_mm": 0.0}
+QUIET_BODY = {
+    "breathing": {"depth_mm": 0.0},
+    "heart": {"displacement_mm": 0.0, "bcg_mm": 0.0},
+    "sway_mm": 0.0,
+}
 NO_ROOM = {"chair": False, "back_wall_x_m": None, "side_wall_y_m": None}
 CLEAN_RADAR = {"snr_db": 80.0, "phase_noise_mrad": 0.0, "leakage_db": -60.0}
 
 
 def make(subject=None, radar=None, clutter=None, seed=3) -> Scenario:
     return Scenario.model_validate(
-        {"seed": seed, "subject": subject or {}, "radar": radar or {}, "clutter": clutter if clutter is not None else {}}
+        {
+            "seed": seed,
+            "subject": subject or {},
+            "radar": radar or {},
+            "clutter": clutter if clutter is not None else {},
+        }
     )
 
 
@@ -35,7 +44,11 @@ def range_spectrum(frame: np.ndarray, pad: int = 1) -> np.ndarray:
 @pytest.mark.parametrize("distance_m", [0.6, 1.0, 1.4])
 def test_chest_appears_in_the_range_bin_its_distance_predicts(preset, distance_m):
     # Body at rest (breathing would move the chest by millimetres), no noise, no room.
-    scenario = make({"chest_position_m": [distance_m, 0.0, 1.05], **QUIET_BODY}, {"preset": preset, **CLEAN_RADAR}, NO_ROOM)
+    scenario = make(
+        {"chest_position_m": [distance_m, 0.0, 1.05], **QUIET_BODY},
+        {"preset": preset, **CLEAN_RADAR},
+        NO_ROOM,
+    )
     sim = RadarSimulator(scenario)
     pose = Pose((0.0, 0.0, 1.05))
     spectrum = range_spectrum(sim.frame(0, 0.0, pose))
@@ -54,12 +67,16 @@ def test_phase_follows_displacement_at_the_sampled_sweep_centre(preset):
     steps_mm = np.linspace(0.0, 3.0, 13)
     phases = []
     for step in steps_mm:
-        scenario = make({"chest_position_m": [1.0 + 1e-3 * step, 0.0, 1.05], **QUIET_BODY}, {"preset": preset, **CLEAN_RADAR}, NO_ROOM)
+        scenario = make(
+            {"chest_position_m": [1.0 + 1e-3 * step, 0.0, 1.05], **QUIET_BODY},
+            {"preset": preset, **CLEAN_RADAR},
+            NO_ROOM,
+        )
         sim = RadarSimulator(scenario)
         frame = sim.frame(0, 0.0, Pose((0.0, 0.0, 1.05)))[0].astype(float)
         frame -= frame.mean(axis=1, keepdims=True)
         spectrum = np.fft.rfft(frame * np.hanning(frame.shape[1]), axis=1).mean(axis=0)
-        phases.append(np.angle(spectrum[int(round(1.0 / config.range_bin_m))]))
+        phases.append(np.angle(spectrum[round(1.0 / config.range_bin_m)]))
     slope_rad_per_m = np.polyfit(1e-3 * steps_mm, np.unwrap(phases), 1)[0]
     expected = 4.0 * math.pi / config.wavelength_m  # lambda at the sampled sweep's centre
     assert slope_rad_per_m == pytest.approx(expected, rel=0.01)
@@ -68,13 +85,21 @@ def test_phase_follows_displacement_at_the_sampled_sweep_centre(preset):
 def test_if_filter_response_is_butterworth():
     config = radar_preset("paper")
     low_pass_only = config.model_copy(update={"hpf_cutoff_hz": None})
-    assert abs(if_filter_response(low_pass_only, np.array(config.aaf_cutoff_hz))) == pytest.approx(2**-0.5, rel=1e-6)
+    assert abs(if_filter_response(low_pass_only, np.array(config.aaf_cutoff_hz))) == pytest.approx(
+        2**-0.5, rel=1e-6
+    )
     f = 2.0 * config.aaf_cutoff_hz
-    assert abs(if_filter_response(low_pass_only, np.array(f))) == pytest.approx((1 + 2.0**8) ** -0.5, rel=1e-6)
+    assert abs(if_filter_response(low_pass_only, np.array(f))) == pytest.approx(
+        (1 + 2.0**8) ** -0.5, rel=1e-6
+    )
     high_pass_only = config.model_copy(update={"aaf_cutoff_hz": None})
-    assert abs(if_filter_response(high_pass_only, np.array(config.hpf_cutoff_hz))) == pytest.approx(2**-0.5, rel=1e-6)
+    assert abs(if_filter_response(high_pass_only, np.array(config.hpf_cutoff_hz))) == pytest.approx(
+        2**-0.5, rel=1e-6
+    )
     f = 0.25 * config.hpf_cutoff_hz
-    assert abs(if_filter_response(high_pass_only, np.array(f))) == pytest.approx((1 + 0.25**-4) ** -0.5, rel=1e-6)
+    assert abs(if_filter_response(high_pass_only, np.array(f))) == pytest.approx(
+        (1 + 0.25**-4) ** -0.5, rel=1e-6
+    )
 
 
 def test_point_scatterer_follows_the_radar_equation():
@@ -84,7 +109,9 @@ def test_point_scatterer_follows_the_radar_equation():
     chair = np.array([1.0 + 0.35, 0.0, 1.05])
     normalised = []
     for distance in (0.5, 0.8, 1.2):
-        spectrum = range_spectrum(sim.frame(0, 0.0, Pose.looking_at(chair - [distance, 0.0, 0.0], chair)), pad=16)
+        spectrum = range_spectrum(
+            sim.frame(0, 0.0, Pose.looking_at(chair - [distance, 0.0, 0.0], chair)), pad=16
+        )
         beat = 2.0 * config_slope(sim) * distance / SPEED_OF_LIGHT_M_S
         normalised.append(spectrum.max() * distance**2 / abs(if_filter_response(sim.config, np.array(beat))))
     assert np.ptp(normalised) / np.mean(normalised) < 0.01
@@ -134,7 +161,7 @@ def test_receivers_see_the_angle_of_arrival_at_half_wavelength_spacing():
     x = sim.frame(0, 0.0, pose).astype(float)
     x -= x.mean(axis=2, keepdims=True)
     spectra = np.fft.rfft(x * np.hanning(x.shape[2]), axis=2).mean(axis=1)
-    bin_ = int(round(1.0 / sim.config.range_bin_m))
+    bin_ = round(1.0 / sim.config.range_bin_m)
     step = np.angle(spectra[1, bin_] * np.conj(spectra[0, bin_]))
     # Receiver r sits r*d to the left: path shorter by r d sin(theta), phase -2 pi d sin(theta) / lambda.
     expected = -2.0 * math.pi * sim.config.rx_spacing_m * math.sin(off) / sim.config.wavelength_m
@@ -198,4 +225,61 @@ def test_rotated_subject_loses_heart_power_in_the_chest_bin_as_the_facet_model_p
 
 def test_complex_configuration_is_refused():
     with pytest.raises(ConfigError):
-        RadarSimulator(load_scenario("aligned"), config=radar_preset("paper").model_copy(update={"complex_iq": True}))
+        RadarSimulator(
+            load_scenario("aligned"), config=radar_preset("paper").model_copy(update={"complex_iq": True})
+        )
+
+
+def test_common_phase_noise_has_the_set_rms_per_chirp():
+    scenario = make(QUIET_BODY, {"snr_db": 80.0, "phase_noise_mrad": 50.0, "leakage_db": -60.0}, NO_ROOM)
+    sim = RadarSimulator(scenario)
+    x = sim.frame(0, 0.0, Pose((0.0, 0.0, 1.05))).astype(float)
+    x -= x.mean(axis=2, keepdims=True)
+    spectra = np.fft.rfft(x * np.hanning(x.shape[2]), axis=2)[:, :, round(1.0 / sim.config.range_bin_m)]
+    phases = np.angle(spectra * np.conj(spectra.mean(axis=1, keepdims=True)))
+    assert np.std(phases) == pytest.approx(0.05, rel=0.3)
+    # Common to the receivers: the same jitter on every channel.
+    assert np.allclose(phases[0], phases[1], atol=0.005)
+
+
+def test_leakage_sits_at_five_centimetres_at_its_level_after_the_high_pass():
+    scenario = make(QUIET_BODY, {"snr_db": 80.0, "phase_noise_mrad": 0.0, "leakage_db": 10.0}, NO_ROOM)
+    sim = RadarSimulator(scenario)
+    chest = np.asarray(scenario.subject.chest_position_m)
+    pose = Pose.looking_at(chest + sim.world.chest_normal(0.0), chest)
+    spectrum = range_spectrum(sim.frame(0, 0.0, pose), pad=16)
+    bins_m = np.arange(len(spectrum)) / 16 * sim.config.range_bin_m
+    near, far = spectrum[bins_m < 0.3], spectrum[(bins_m > 0.8) & (bins_m < 1.2)]
+    beat = lambda r: 2.0 * sim.config.slope_hz_per_s * r / SPEED_OF_LIGHT_M_S  # noqa: E731
+    gain = abs(if_filter_response(sim.config, np.array(beat(0.05)))) / abs(
+        if_filter_response(sim.config, np.array(beat(1.0)))
+    )
+    assert 20.0 * math.log10(near.max() / far.max()) == pytest.approx(10.0 + 20.0 * math.log10(gain), abs=1.5)
+
+
+def test_chair_and_folded_back_wall_appear_where_the_sampling_puts_them():
+    scenario = make(
+        {"present": False},
+        {"snr_db": 80.0, "phase_noise_mrad": 0.0, "leakage_db": -60.0},
+        {"chair": True, "back_wall_x_m": 3.5, "side_wall_y_m": None},
+    )
+    sim = RadarSimulator(scenario)
+    spectrum = range_spectrum(sim.frame(0, 0.0, Pose((0.0, 0.0, 1.05))), pad=16)
+    bins_m = np.arange(len(spectrum)) / 16 * sim.config.range_bin_m
+    chair = np.argmax(np.where(bins_m > 0.8, spectrum, 0.0))
+    assert bins_m[chair] == pytest.approx(1.35, abs=0.01)
+    # Real sampling folds 3.5 m (2.14 MHz) to |2 R_max - 3.5| = 0.22 m, through the anti-alias stop band.
+    wall = np.argmax(np.where(bins_m < 0.6, spectrum, 0.0))
+    assert bins_m[wall] == pytest.approx(abs(2.0 * sim.config.max_range_m - 3.5), abs=0.01)
+    beat = 2.0 * sim.config.slope_hz_per_s * 3.5 / SPEED_OF_LIGHT_M_S
+    expected = 0.5 * math.sqrt(math.pi) / 3.5 * abs(if_filter_response(sim.config, np.array(beat)))
+    chair_expected = (
+        math.sqrt(0.05)
+        / 1.35**2
+        * abs(
+            if_filter_response(
+                sim.config, np.array(2.0 * sim.config.slope_hz_per_s * 1.35 / SPEED_OF_LIGHT_M_S)
+            )
+        )
+    )
+    assert spectrum[wall] / spectrum[chair] == pytest.approx(expected / chair_expected, rel=0.1)

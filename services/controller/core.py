@@ -45,7 +45,7 @@ from activevital.common.messages import (
 )
 
 from . import law, safety
-from .states import AlignmentStateMachine
+from .states import MOVING_STATES, AlignmentStateMachine
 
 
 class Calibration(BaseModel):
@@ -283,16 +283,9 @@ class Controller:
         clipped: list[str] = []
         if arm is not None and s.paradigm != "static" and not arm.estopped:
             if state in (ControllerState.LOST, ControllerState.ACQUIRE):
-                if (
-                    state is ControllerState.LOST
-                    or arm.moving
-                    or previous
-                    in (
-                        ControllerState.APPROACH,
-                        ControllerState.ALIGN,
-                        ControllerState.REALIGN,
-                    )
-                ):
+                # Lost: stop on every step (a dropped stop must not leave the arm moving); acquire:
+                # only if something may still move.
+                if state is ControllerState.LOST or arm.moving or previous in MOVING_STATES:
                     command = self._stop_command(now_ns, arm)
             elif self._machine.moving and new_anchor and evaluation is not None and not evaluation.aligned:
                 command, clipped = self._move_command(now_ns, arm, evaluation)
@@ -562,4 +555,4 @@ class Controller:
             stop=False,
         )
         self._command_seq += 1
-        return command, clipped
+        return command, list(dict.fromkeys(clipped))

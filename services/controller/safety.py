@@ -205,7 +205,9 @@ class EStopLatch:
 class CommandGate:
     """Refuses commands that are too old by the arm's sensor clock, or out of order, and counts them.
 
-    A stop command is always admitted: stopping late is still safer than moving.
+    Out of order means older than the last accepted command (by stamp; by seq at an equal stamp), so a
+    restarted controller, whose seq starts again at 0 but whose stamps are newer, is obeyed. A stop
+    command is always admitted: stopping late is still safer than moving.
     """
 
     def __init__(self, max_age_s: float = 0.25) -> None:
@@ -213,7 +215,7 @@ class CommandGate:
             raise ValueError(f"max_age_s must be positive, got {max_age_s}")
         self.max_age_ns = round(max_age_s * 1e9)
         self.rejected: dict[str, int] = {"stale": 0, "out_of_order": 0}
-        self.last_seq = -1
+        self._last: tuple[int, int] = (-1, -1)
 
     @property
     def rejected_total(self) -> int:
@@ -222,12 +224,13 @@ class CommandGate:
 
     def admit(self, command: ArmCommand, arm_now_ns: int) -> bool:
         """True when ``command`` may be executed at the arm's sensor time ``arm_now_ns``."""
+        order = (command.header.stamp_ns, command.header.seq)
         if not command.stop:
             if arm_now_ns - command.header.stamp_ns > self.max_age_ns:
                 self.rejected["stale"] += 1
                 return False
-            if command.header.seq <= self.last_seq:
+            if order <= self._last:
                 self.rejected["out_of_order"] += 1
                 return False
-        self.last_seq = max(self.last_seq, command.header.seq)
+        self._last = max(self._last, order)
         return True

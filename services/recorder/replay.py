@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from activevital.common.bus import BusSettings
 from activevital.common.keys import ROOT
-from activevital.common.recording import read_recording, summary
+from activevital.common.recording import check_schemas, read_recording, summary
 from activevital.common.service import ServiceContext, run_service
 
 
@@ -38,6 +38,7 @@ class ReplaySettings(BaseModel):
 def main(settings: ReplaySettings) -> int:
     """Replay until the end (or forever with ``loop``), or SIGINT/SIGTERM."""
     info = summary(settings.input)
+    check_schemas(settings.input, info["channels"])
 
     def body(ctx: ServiceContext) -> None:
         t0 = info["start_ns"]

@@ -1,0 +1,104 @@
+"""The RGB-D camera: intrinsics, mounting, projected keypoints, rendered depth and its noise."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from activevital.sim.body import ANCHOR_ALPHA, ANCHOR_BETA
+from activevital.sim.camera import CameraSimulator
+from activevital.sim.geometry import Pose
+from activevital.sim.scenario import Scenario
+
+QUIET = {"sway_mm": 0.0, "breathing": {"depth_mm": 0.0}, "heart": {"displacement_mm": 0.0, "bcg_mm": 0.0}}
+NO_NOISE = {"keypoint_px": 0.0, "keypoint_dropout": 0.0, "depth_mm": 0.0, "depth_invalid_fraction": 0.0}
+
+
+def camera(subject=None, noise=None, camera_settings=None) -> CameraSimulator:
+    return CameraSimulator(
+        Scenario.model_validate(
+            {"seed": 2, "subject": subject or {}, "noise": noise or {}, "camera": camera_settings or {}}
+        )
+    )
+
+
+def test_camera_info_is_the_pinhole_of_the_field_of_view():
+    cam = camera(camera_settings={"width": 320, "height": 240, "hfov_deg": 69.0})
+    info = cam.camera_info()
+    assert (info.width, info.height) == (320, 240)
+    assert info.fx == pytest.approx(160.0 / math.tan(math.radians(34.5))) and info.fy == info.fx
+    assert (info.cx, info.cy) == (159.5, 119.5)
+    assert info.header.stamp_ns == 0 and info.header.frame_id == "camera_optical"
+
+
+def test_camera_rides_on_the_arm_with_its_offset():
+    cam = camera(camera_settings={"offset_m": [0.02, 0.0, 0.06]})
+    pose = cam.camera_pose(Pose((0.1, 0.2, 1.0), yaw_rad=math.pi / 2, pitch_rad=0.0))
+    # Yaw 90 deg: mount forward is +y; the 2 cm forward offset goes along +y, 6 cm up along +z.
+    assert pose.position_m == pytest.approx((0.1, 0.22, 1.06))
+    assert pose.yaw_rad == pytest.approx(math.pi / 2)
+    optical = CameraSimulator.optical_rotation(pose)
+    assert optical[:, 2] == pytest.approx(pose.boresight())
+    assert optical[:, 1] == pytest.approx([0.0, 0.0, -1.0])  # image down is world down
+
+
+def test_paper_anchor_of_projected_keypoints_lands_on_the_true_chest_point():
+    cam = camera(QUIET, NO_NOISE)
+    radar = Pose((0.0, 0.0, 0.99))  # camera at 1.05 m, frontal, 1 m from the chest
+    frame = cam.render(0.0, radar)
+    k = frame.keypoints_px.astype(float)
+    assert (frame.keypoint_scores[[5, 6, 11, 12]] > 0).all()
+    shoulder, hip = 0.5 * (k[5] + k[6]), 0.5 * (k[11] + k[12])
+    u = shoulder[0] + ANCHOR_BETA * abs(k[5, 0] - k[6, 0])
+    v = ANCHOR_ALPHA * shoulder[1] + (1.0 - ANCHOR_ALPHA) * hip[1]
+    truth, depth = cam.project(cam.world.chest_point_m(0.0)[None, :], radar)
+    assert (u, v) == pytest.approx(tuple(truth[0]), abs=0.05)
+    measured = frame.depth[round(v), round(u)] * cam.camera_info().depth_scale_m
+    assert measured == pytest.approx(depth[0], abs=0.004)
+
+
+def test_depth_image_shows_the_torso_in_front_of_the_wall():
+    cam = camera(QUIET, NO_NOISE)
+    frame = cam.render(0.0, Pose((0.0, 0.0, 1.0)))
+    assert frame.color_bgr.shape == (240, 320, 3) and frame.color_bgr.dtype == np.uint8
+    assert frame.depth.shape == (240, 320) and frame.depth.dtype == np.uint16
+    depth_m = frame.depth * 1e-3
+    centre = depth_m[110:130, 150:170]
+    assert np.all((centre > 0.9) & (centre < 1.01))
+    # Depth is the optical z (not the ray length): the back wall x = 3.5 m is 3.5 m everywhere it shows.
+    assert depth_m[120, 2] == pytest.approx(3.5, abs=0.001)
+    # Torso pixels are shaded shirt, not the grey room.
+    assert not np.all(frame.color_bgr[120, 160] == frame.color_bgr[120, 2])
+
+
+def test_depth_noise_and_invalid_pixels_follow_the_settings():
+    cam = camera(QUIET, {"depth_mm": 5.0, "depth_invalid_fraction": 0.05, "keypoint_px": 0.0})
+    a, b = cam.render(0.0, Pose((0.0, 0.0, 1.0))), cam.render(0.1, Pose((0.0, 0.0, 1.0)))
+    region = (slice(100, 140), slice(140, 180))
+    both = (a.depth[region] > 0) & (b.depth[region] > 0)
+    difference_mm = a.depth[region].astype(float)[both] - b.depth[region].astype(float)[both]
+    # Two independent draws of sigma = 5 mm (z/1 m)^2 at about 0.96 m: std of the difference sqrt(2) sigma.
+    assert np.std(difference_mm) == pytest.approx(math.sqrt(2.0) * 5.0 * 0.96**2, rel=0.15)
+    assert np.mean(a.depth[region] == 0) == pytest.approx(0.05, abs=0.02)
+
+
+def test_keypoint_noise_and_dropouts():
+    clean = camera(QUIET, NO_NOISE).render(0.0, Pose((0.0, 0.0, 0.99)))
+    noisy_cam = camera(QUIET, {"keypoint_px": 3.0, "keypoint_dropout": 0.0})
+    errors = np.concatenate(
+        [
+            noisy_cam.render(0.1 * i, Pose((0.0, 0.0, 0.99))).keypoints_px[5:13] - clean.keypoints_px[5:13]
+            for i in range(20)
+        ]
+    )
+    assert np.std(errors) == pytest.approx(3.0, rel=0.15)
+    dropped = camera(QUIET, {"keypoint_dropout": 1.0}).render(0.0, Pose((0.0, 0.0, 0.99)))
+    assert np.all(dropped.keypoint_scores == 0.0)
+
+
+def test_render_is_deterministic():
+    cam = camera()
+    a, b = cam.render(2.5, Pose((0.0, 0.1, 1.0))), cam.render(2.5, Pose((0.0, 0.1, 1.0)))
+    assert np.array_equal(a.depth, b.depth) and np.array_equal(a.keypoints_px, b.keypoints_px)

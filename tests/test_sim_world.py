@@ -1,0 +1,146 @@
+"""The World: exact events, waveforms, body pose, chest anchor and ground truth."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from activevital.sim.body import ANCHOR_ALPHA, ANCHOR_BETA
+from activevital.sim.geometry import Pose
+from activevital.sim.scenario import Scenario, load_scenario
+from activevital.sim.world import World
+
+
+def world(subject=None, seed=9, duration_s=75.0) -> World:
+    return World(Scenario.model_validate({"seed": seed, "duration_s": duration_s, "subject": subject or {}}))
+
+
+def test_breath_peaks_are_the_exact_maxima_of_the_breathing_waveform():
+    w = world()
+    t = np.arange(0.0, 75.0, 0.001)
+    x = w.breathing.displacement_mm(t)
+    local_max = t[1:-1][(x[1:-1] > x[:-2]) & (x[1:-1] >= x[2:])]
+    peaks = w.breath_peak_times_s
+    assert len(peaks) == len(local_max) and np.allclose(peaks, local_max, atol=0.0011)
+    assert peaks.min() >= 0.0 and peaks.max() <= 75.0
+    # Depth is the sternal peak-to-peak: each peak's height above the end-expiratory level (0).
+    assert x.min() == pytest.approx(0.0, abs=1e-6)
+    assert 3.5 < np.median(w.breathing.displacement_mm(peaks)) < 6.5
+
+
+def test_breathing_is_not_a_sinusoid_and_varies_from_breath_to_breath():
+    w = world({"breathing": {"rate_bpm": 12.0, "rate_variability": 0.1}}, duration_s=1200.0)
+    intervals = np.diff(w.breath_peak_times_s)
+    assert np.mean(intervals) == pytest.approx(5.0, rel=0.05)
+    assert np.std(intervals) / np.mean(intervals) == pytest.approx(0.1, rel=0.3)
+    # Asymmetric inhale/exhale: a strong second harmonic, which a sinusoid lacks.
+    t = np.arange(0.0, 600.0, 0.05)
+    spectrum = np.abs(np.fft.rfft(w.breathing.displacement_mm(t) - w.breathing.displacement_mm(t).mean()))
+    freqs = np.fft.rfftfreq(len(t), 0.05)
+    fundamental = spectrum[(freqs > 0.15) & (freqs < 0.25)].max()
+    second = spectrum[(freqs > 0.35) & (freqs < 0.45)].max()
+    assert second / fundamental > 0.05
+
+
+def test_heartbeats_have_the_set_rate_and_variability_and_the_pulse_follows_each_beat():
+    w = world({"heart": {"rate_bpm": 72.0, "hrv_sdnn_ms": 40.0}}, duration_s=600.0)
+    ibi = np.diff(w.beat_times_s)
+    assert 60.0 / np.mean(ibi) == pytest.approx(72.0, rel=0.03)
+    assert 1e3 * np.std(ibi) == pytest.approx(40.0, rel=0.3)
+    # Systolic outward pulse 0.10 s after every beat.
+    for beat in w.beat_times_s[5:15]:
+        t = beat + np.arange(0.0, 0.25, 0.001)
+        assert t[np.argmax(w.heart.displacement(t))] == pytest.approx(beat + 0.10, abs=0.01)
+
+
+def test_instantaneous_rates_are_sixty_over_the_current_interval():
+    w = world()
+    peaks, beats = w.breathing.peaks_s, w.heart.beats_s
+    t = 0.5 * (beats[20] + beats[21])
+    br, hr = w.instantaneous_rates(t)
+    assert hr == pytest.approx(60.0 / (beats[21] - beats[20]))
+    k = np.searchsorted(peaks, t) - 1
+    assert br == pytest.approx(60.0 / (peaks[k + 1] - peaks[k]))
+
+
+def test_events_between_partition_the_session():
+    w = world()
+    edges = np.arange(0.0, 75.01, 0.1)
+    peaks = np.concatenate([w.events_between(a, b)[0] for a, b in itertools.pairwise(edges)])
+    beats = np.concatenate([w.events_between(a, b)[1] for a, b in itertools.pairwise(edges)])
+    assert np.array_equal(peaks, w.breath_peak_times_s[w.breath_peak_times_s > 0.0])
+    assert np.array_equal(beats, w.beat_times_s[w.beat_times_s > 0.0])
+
+
+def test_same_scenario_gives_the_same_world():
+    a, b = World(load_scenario("unconstrained")), World(load_scenario("unconstrained"))
+    assert np.array_equal(a.beat_times_s, b.beat_times_s)
+    assert np.array_equal(a.chest_point_m(12.34), b.chest_point_m(12.34))
+
+
+def test_chest_point_is_the_paper_anchor_of_the_keypoints_in_a_frontal_view():
+    w = world(
+        {"sway_mm": 0.0, "breathing": {"depth_mm": 0.0}, "heart": {"displacement_mm": 0.0, "bcg_mm": 0.0}}
+    )
+    k = w.keypoints_3d(0.0)
+    shoulder_centre, hip_centre = 0.5 * (k[5] + k[6]), 0.5 * (k[11] + k[12])
+    # Frontal view from the robot: image right is -y (the subject's left), image up is +z.
+    width = abs(k[5, 1] - k[6, 1])
+    anchor_y = shoulder_centre[1] - ANCHOR_BETA * width
+    anchor_z = ANCHOR_ALPHA * shoulder_centre[2] + (1.0 - ANCHOR_ALPHA) * hip_centre[2]
+    point = w.chest_point_m(0.0)
+    assert point[1] == pytest.approx(anchor_y, abs=1e-9) and point[2] == pytest.approx(anchor_z, abs=1e-9)
+    assert point == pytest.approx(np.array([1.0, 0.0, 1.05]), abs=1e-9)
+    # Shoulders and hips lie in the plane through the chest point (perspective keeps the combination).
+    assert np.allclose(k[[5, 6, 11, 12], 0], point[0])
+
+
+def test_chest_normal_is_the_surface_normal_and_turns_with_yaw():
+    w = world({"yaw_deg": 30.0})
+    normal = w.chest_normal(0.0)
+    assert np.linalg.norm(normal) == pytest.approx(1.0)
+    samples = w.torso.sample(0.004)
+    nearest = np.argmin(np.linalg.norm(samples.points_m - w.torso.anchor_m, axis=1))
+    assert math.degrees(math.acos(samples.normals[nearest] @ w.torso.anchor_normal)) < 2.0
+    azimuth = math.degrees(math.atan2(normal[1], normal[0])) % 360.0
+    tilt = math.degrees(math.atan2(w.torso.anchor_normal[1], w.torso.anchor_normal[0]))
+    assert azimuth == pytest.approx(180.0 + 30.0 + tilt, abs=1e-6)
+
+
+def test_truth_angles_follow_their_definitions():
+    w = world({"yaw_deg": 40.0, "chest_position_m": [1.0, 0.2, 1.05]})
+    pose = Pose((0.0, 0.0, 1.05), yaw_rad=0.0)
+    truth = w.truth(3.0, pose)
+    normal = w.chest_normal(3.0)
+    assert truth.incidence_deg == pytest.approx(math.degrees(math.acos(-normal[0])), abs=1e-9)
+    line = truth.chest_point_m - np.array([0.0, 0.0, 1.05])
+    assert truth.range_m == pytest.approx(np.linalg.norm(line))
+    assert truth.off_axis_deg == pytest.approx(
+        math.degrees(math.acos(line[0] / np.linalg.norm(line))), abs=1e-6
+    )
+
+
+def test_movement_is_a_raised_cosine_step_of_the_set_amplitude():
+    move = {"start_s": 10.0, "duration_s": 2.0, "amplitude_mm": 8.0, "direction": [0.0, 1.0, 0.0]}
+    w = world(
+        {
+            "movements": [move],
+            "sway_mm": 0.0,
+            "breathing": {"depth_mm": 0.0},
+            "heart": {"displacement_mm": 0.0, "bcg_mm": 0.0},
+        }
+    )
+    before, middle, after = (w.chest_point_m(t) for t in (9.0, 11.0, 13.0))
+    assert after - before == pytest.approx(np.array([0.0, 0.008, 0.0]), abs=1e-12)
+    assert middle[1] - before[1] == pytest.approx(0.004, abs=1e-12)
+    assert not w.body_moving(9.0) and w.body_moving(11.0) and not w.body_moving(12.5)
+
+
+def test_chest_moves_along_the_anterior_axis_by_breathing_and_heart():
+    w = world({"yaw_deg": 25.0, "sway_mm": 0.0})
+    a, b = w.chest_point_m(1.0), w.chest_point_m(2.3)
+    direction = (b - a) / np.linalg.norm(b - a)
+    assert abs(direction @ w.anterior_axis) == pytest.approx(1.0, abs=1e-9)
