@@ -188,10 +188,7 @@ def run_demo(options: DemoOptions) -> int:
         plan = [
             ("recorder", ["record", "-o", str(record)]),
             ("vitals", ["vitals", "--algorithm", options.algorithm]),
-            (
-                "controller",
-                ["controller", "--paradigm", options.paradigm, "--orientation", options.orientation],
-            ),
+            ("controller", ["controller", "--config", str(_controller_config(scenario, options, log_dir))]),
             ("arm", ["arm", "--driver", "sim"]),
             ("vision", ["vision", "--keypoints", "sim"]),
             ("camera", ["camera", "--driver", "sim"]),
@@ -241,6 +238,19 @@ def run_demo(options: DemoOptions) -> int:
     if options.json_output:
         print(json.dumps(summary), file=out)
     return 0 if not problems else 1
+
+
+def _controller_config(scenario, options: DemoOptions, folder: Path) -> Path:
+    """The controller's settings for this run: the simulated camera's calibration and the arm's limits."""
+    from activevital.evaluation.alignment import controller_settings_for
+
+    control = controller_settings_for(scenario, options.orientation, options.paradigm)
+    # Staleness is judged in sensor time; faster than real time, the same wall-clock latency of the
+    # processes is `speed` times older in sensor time, so the bound scales with the speed.
+    control = control.model_copy(update={"anchor_max_age_s": ANCHOR_MAX_AGE_S * max(1.0, options.speed)})
+    path = folder / "controller.json"
+    path.write_text(json.dumps({"control": control.model_dump(mode="json")}, indent=2))
+    return path
 
 
 def _watch(zs, bus: BusSettings, live: _Live) -> list:

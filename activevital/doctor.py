@@ -180,7 +180,9 @@ def _check_stream(
     }
     problems: list[str] = []
     if watch.undecodable:
-        problems.append(f"{name}: {watch.undecodable} samples did not decode (a publisher of another version?)")
+        problems.append(
+            f"{name}: {watch.undecodable} samples did not decode (a publisher of another version?)"
+        )
     if n == 0:
         if expected.service in alive:
             problems.append(
@@ -210,7 +212,9 @@ def _stream_delays(watches: dict[str, _StreamWatch]) -> dict[str, float]:
     """Median delay from sensor stamp to arrival here [s], for streams stamped in Unix time."""
     delays = {}
     for name, watch in watches.items():
-        pairs = [(s, a) for s, a in zip(watch.stamps_ns, watch.arrivals_ns, strict=True) if s >= UNIX_STAMP_MIN_NS]
+        pairs = [
+            (s, a) for s, a in zip(watch.stamps_ns, watch.arrivals_ns, strict=True) if s >= UNIX_STAMP_MIN_NS
+        ]
         if pairs:
             delays[name] = statistics.median((a - s) / 1e9 for s, a in pairs)
     return delays
@@ -321,7 +325,9 @@ def run_doctor(
             problems += found
         report["streams"] = streams
         clocks = {s: _status_clock(zsession, bus, s, min(timeout_s, 2.0)) for s in sorted(alive)}
-        clock_report, found, clock_notes = _check_clocks(clocks, _stream_delays(watches), watches, max_clock_skew_s)
+        clock_report, found, clock_notes = _check_clocks(
+            clocks, _stream_delays(watches), watches, max_clock_skew_s
+        )
         report["clocks"] = clock_report
         problems += found
         notes += clock_notes
@@ -329,7 +335,9 @@ def run_doctor(
             if clock is None:
                 problems.append(f"{service} is alive but its status queryable did not answer")
             elif clock["state"] != "running":
-                problems.append(f"{service} reports state {clock['state']!r}: see journalctl -u {_unit(service)}")
+                problems.append(
+                    f"{service} reports state {clock['state']!r}: see journalctl -u {_unit(service)}"
+                )
     finally:
         zsession.close()
     return _finish(report, problems, notes, as_json)

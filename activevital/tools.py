@@ -130,55 +130,115 @@ def import_recording(
 
 
 def recover_recording(path: Path, output: Path | None) -> int:
-    """Rewrite a recording whose writer died (no summary, maybe a torn chunk) with a full index.
+    """Rewrite a recording whose writer died (no summary, maybe a torn last record) with a full index.
 
-    Every complete chunk is kept; what the dead recorder had not yet written out as a chunk is lost.
+    Schemas, channels and every message of every complete chunk are copied verbatim, in file order,
+    into a new MCAP with summary, index and statistics; the scan stops at the first record that is
+    torn or unreadable (what the dead recorder had not yet written out as a whole chunk is lost). The
+    output is written under a ``.partial`` name and renamed when complete, so a failure leaves nothing.
+    Prints one JSON object: messages kept, the torn tail and the last log time kept.
+
+    Raises
+    ------
+    RecordingError
+        ``path`` is missing or is not an MCAP file, or the output cannot be written.
     """
+    import struct
+
     from mcap.exceptions import McapError
-    from mcap.records import Channel, Chunk, Message, Schema
+    from mcap.records import Channel, Header, Message, Schema
     from mcap.stream_reader import StreamReader
+    from mcap.writer import CompressionType, Writer
 
-    from activevital.common.recording import RecordingWriter
+    from activevital.common.errors import ConfigError
+    from activevital.common.recording import DEFAULT_CHUNK_BYTES
 
+    magic = b"\x89MCAP0\r\n"
     target = output or path.with_name(path.stem + ".recovered.mcap")
     if not path.is_file():
         raise RecordingError(f"{path}: recording not found")
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    kept = 0
-    torn = False
+    if target.resolve() == path.resolve():
+        raise ConfigError(f"{target}: the output must not be the recording being recovered")
+    with open(path, "rb") as f:
+        if f.read(len(magic)) != magic:
+            raise RecordingError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
+    partial = target.with_name(target.name + ".partial")
     started = time.monotonic()
-    with open(path, "rb") as f, RecordingWriter(target) as writer:
-        reader = StreamReader(f, skip_magic=False, emit_chunks=False)
-        try:
-            for record in reader.records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message) and record.channel_id in channels:
-                    writer.write(
-                        channels[record.channel_id].topic,
-                        bytes(record.data),
-                        record.log_time,
-                        record.publish_time,
+    kept = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+    reason = ""
+    schema_ids: dict[int, int] = {}
+    channel_ids: dict[int, int] = {}
+    channels_seen: dict[int, Channel] = {}
+    try:
+        with open(path, "rb") as f, open(partial, "wb") as out:
+            writer = Writer(out, chunk_size=DEFAULT_CHUNK_BYTES, compression=CompressionType.ZSTD)
+            reader = StreamReader(f, skip_magic=False, emit_chunks=False)
+            records = iter(reader.records)
+            started_writer = False
+            while True:
+                try:
+                    record = next(records)
+                except StopIteration:
+                    break
+                except (McapError, EOFError, ValueError, struct.error) as exc:
+                    # a torn chunk or record at the end: everything before it is kept
+                    reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+                    break
+                if isinstance(record, Header):
+                    writer.start(profile=record.profile, library=record.library or "activevital")
+                    started_writer = True
+                    continue
+                if not started_writer:
+                    writer.start(profile="", library="activevital recover")
+                    started_writer = True
+                if isinstance(record, Schema) and record.id not in schema_ids:
+                    schema_ids[record.id] = writer.register_schema(record.name, record.encoding, record.data)
+                elif isinstance(record, Channel) and record.id not in channel_ids:
+                    if record.schema_id and record.schema_id not in schema_ids:
+                        continue  # its schema record was lost: its messages cannot be typed
+                    channel_ids[record.id] = writer.register_channel(
+                        record.topic,
+                        record.message_encoding,
+                        schema_ids.get(record.schema_id, 0),
+                        dict(record.metadata),
+                    )
+                    channels_seen[record.id] = record
+                elif isinstance(record, Message) and record.channel_id in channel_ids:
+                    writer.add_message(
+                        channel_ids[record.channel_id],
+                        log_time=record.log_time,
+                        data=bytes(record.data),
+                        publish_time=record.publish_time,
+                        sequence=record.sequence,
                     )
                     kept += 1
-                elif isinstance(record, Chunk):
-                    continue
-        except (McapError, EOFError, ValueError, OSError, Exception) as exc:  # a torn tail ends the scan
-            torn = True
-            reason = str(exc) or type(exc).__name__
-        else:
-            reason = ""
+                    first_ns = record.log_time if first_ns is None else min(first_ns, record.log_time)
+                    last_ns = record.log_time if last_ns is None else max(last_ns, record.log_time)
+            if not started_writer:
+                writer.start(profile="", library="activevital recover")
+            writer.finish()
+        partial.replace(target)
+    except OSError as exc:
+        partial.unlink(missing_ok=True)
+        raise RecordingError(
+            f"{target}: cannot write the recovered recording ({exc.strerror or exc})"
+        ) from None
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
     print(
         json.dumps(
             {
                 "input": str(path),
                 "output": str(target),
                 "messages_kept": kept,
-                "torn_tail": torn,
+                "channels": len(channel_ids),
+                "torn_tail": bool(reason),
                 "reason": reason,
+                "first_log_time_ns": first_ns,
+                "last_log_time_ns": last_ns,
                 "seconds": round(time.monotonic() - started, 3),
             }
         )

@@ -50,8 +50,6 @@ def main() -> None:
     parser.add_argument("--scenario", default="aligned", help="built-in scenario name or JSON file")
     parser.add_argument("--renders", type=int, default=100, help="camera renders to time")
     args = parser.parse_args()
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
 
     scenario = load_scenario(args.scenario)
     start = time.perf_counter()

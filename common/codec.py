@@ -163,7 +163,10 @@ def decode(payload: bytes | bytearray | memoryview, expected: type[M] | None = N
             raise DecodeError(
                 f"{cls.schema_name}: array {dtype.name}{list(shape)} needs {nbytes} bytes, {size - offset} remain"
             )
-        arrays.append(np.frombuffer(data, dtype=dtype, count=n, offset=offset).reshape(shape))
+        try:
+            arrays.append(np.frombuffer(data, dtype=dtype, count=n, offset=offset).reshape(shape))
+        except ValueError:  # an empty array whose other dimensions multiply past numpy's limit
+            raise DecodeError(f"{cls.schema_name}: array shape {list(shape)} is too large") from None
         offset += nbytes
     if offset != size:
         raise DecodeError(f"{cls.schema_name}: {size - offset} trailing bytes after the arrays")

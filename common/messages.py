@@ -100,7 +100,9 @@ class Header(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     stamp_ns: int = Field(
-        ge=0, description="[ns] sensor time of the measurement (simulated or hardware clock)"
+        ge=0,
+        le=2**63 - 1,  # int64 like every stamp array and MCAP's times: a larger one is not a time
+        description="[ns] sensor time of the measurement (simulated or hardware clock)",
     )
     frame_id: str = Field(
         default="", max_length=64, description="[-] coordinate frame of the geometry fields"

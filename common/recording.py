@@ -96,13 +96,16 @@ class RecordingWriter:
             raise RecordingError(f"{full_key} already records {channel[1]}; refusing {name}")
         seq = self._sequence.get(full_key, 0)
         self._sequence[full_key] = seq + 1
-        self._writer.add_message(
-            channel[0],
-            log_time=log_time_ns,
-            data=payload,
-            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
-            sequence=seq,
-        )
+        try:
+            self._writer.add_message(
+                channel[0],
+                log_time=log_time_ns,
+                data=payload,
+                publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+                sequence=seq,
+            )
+        except OSError as exc:
+            raise self._write_error(exc) from None
         self.messages += 1
 
     def write_message(self, full_key: str, message: Message, log_time_ns: int) -> None:
@@ -111,7 +114,10 @@ class RecordingWriter:
 
     def flush(self) -> None:
         """Push buffered bytes to the operating system (complete chunks only)."""
-        self._file.flush()
+        try:
+            self._file.flush()
+        except OSError as exc:
+            raise self._write_error(exc) from None
 
     def finish(self) -> None:
         """Write the summary and index and close the file; safe to call twice."""
@@ -119,9 +125,16 @@ class RecordingWriter:
             return
         self._finished = True
         try:
-            self._writer.finish()
-        finally:
-            self._file.close()
+            try:
+                self._writer.finish()
+            finally:
+                self._file.close()
+        except OSError as exc:
+            raise self._write_error(exc) from None
+
+    def _write_error(self, exc: OSError) -> RecordingError:
+        # a full disk or a file-size limit: name the file, not the mcap internals
+        return RecordingError(f"{self.path}: cannot write the recording ({exc.strerror or exc})")
 
 
 @dataclass(frozen=True)

@@ -27,16 +27,19 @@ from __future__ import annotations
 import json
 import math
 import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
 
 import numpy as np
 
-from activevital.common.messages import ArmState, ControllerState, Header
+from activevital.common.messages import ArmState, ChestAnchor, ControllerState, ControllerStatus, Header
 from activevital.services.controller import law
 from activevital.services.controller.core import Calibration, Controller, ControllerSettings
 from activevital.services.controller.safety import WorkspaceBox
 from activevital.services.vision.chest import chest_anchor
 from activevital.sim.arm import ArmModel
 from activevital.sim.camera import CameraSimulator
+from activevital.sim.geometry import Pose
 from activevital.sim.scenario import Scenario
 from activevital.sim.world import World
 
@@ -129,33 +132,38 @@ def _overshoots(errors: list[float], bands: list[float]) -> int:
     return count
 
 
-def run_start(
-    scenario: Scenario,
-    orientation: str,
-    paradigm: str = "active",
-    hold_s: float = 1.0,
-    max_s: float = 8.0,
-    controller: dict | None = None,
-) -> dict:
-    """One closed-loop run; returns its time to hold, final truth errors and overshoots.
+@dataclass
+class LoopStep:
+    """One arm step of the closed loop; ``status`` is set on the steps where a camera frame arrived."""
 
-    ``controller`` overrides fields of the :class:`ControllerSettings` built for the scenario.
+    now_ns: int
+    pose: Pose
+    moving: bool
+    status: ControllerStatus | None = None
+    anchor: ChestAnchor | None = None
+
+
+def closed_loop(
+    scenario: Scenario,
+    settings: ControllerSettings,
+    max_s: float,
+    world: World | None = None,
+    slow_camera_after_hold_hz: float | None = None,
+) -> Iterator[LoopStep]:
+    """The loop camera -> vision chest anchor -> controller -> arm, stepped at the arm's rate.
+
+    ``slow_camera_after_hold_hz`` lowers the camera rate once the controller holds (the anchor is then
+    only watched for drift), which makes long simulated recordings affordable; ``None`` keeps 15 Hz.
     """
-    world = World(scenario)
+    world = world if world is not None else World(scenario)
     camera = CameraSimulator(scenario, world)
     info = camera.camera_info()
     arm = ArmModel(scenario)
-    settings = controller_settings_for(scenario, orientation, paradigm, controller)
     core = Controller(settings, info)
-    d_ref = settings.proximity_distance_m if paradigm == "proximity" else settings.d_ref_m
     arm_dt = 1.0 / ARM_RATE_HZ
-    camera_period_ns = round(1e9 / CAMERA_RATE_HZ)
+    fast_ns = round(1e9 / CAMERA_RATE_HZ)
+    slow_ns = round(1e9 / slow_camera_after_hold_hz) if slow_camera_after_hold_hz else fast_ns
     next_frame_ns = 0
-    hold_ns: int | None = None
-    errors: dict[str, list[float]] = {"lateral": [], "vertical": [], "depth": []}
-    bands: dict[str, list[float]] = {"lateral": [], "vertical": [], "depth": []}
-    final: dict[str, float] = {}
-    states: list[str] = []
     for k in range(round(max_s * ARM_RATE_HZ) + 1):
         now_ns = round(k * 1e9 * arm_dt)
         pose = arm.pose
@@ -169,10 +177,10 @@ def run_start(
                 moving=arm.moving,
             )
         )
+        step = LoopStep(now_ns, pose, arm.moving)
         if now_ns >= next_frame_ns:
-            next_frame_ns += camera_period_ns
-            t_s = now_ns / 1e9
-            frame = camera.render(t_s, pose)
+            next_frame_ns += slow_ns if core.state is ControllerState.HOLD else fast_ns
+            frame = camera.render(now_ns / 1e9, pose)
             anchor = chest_anchor(
                 frame.keypoints_px, frame.keypoint_scores, frame.depth, info, Header(stamp_ns=now_ns, seq=k)
             )
@@ -185,37 +193,70 @@ def run_start(
                     arm.set_target(
                         command.position_m, command.yaw_rad, command.pitch_rad, command.max_speed_m_s
                     )
-            if not states or states[-1] != status.state.value:
-                states.append(status.state.value)
-            truth = world.truth(t_s, pose)
-            chest = pose.rotation().T @ (np.asarray(truth.chest_point_m) - pose.position())
-            band = max(law.MIN_DEAD_BAND_PX * chest[0] / info.fx, law.DEAD_BAND_METRIC_M)
-            for name, value, width in (
-                ("lateral", chest[1], band),
-                ("vertical", chest[2], band),
-                ("depth", chest[0] - d_ref, settings.depth_deadband_m),
-            ):
-                errors[name].append(float(value))
-                bands[name].append(width)
-            final = {
-                "lateral_m": float(chest[1]),
-                "vertical_m": float(chest[2]),
-                "depth_m": float(chest[0] - d_ref),
-                "incidence_deg": float(truth.incidence_deg),
-            }
-            if status.state is ControllerState.HOLD and hold_ns is None:
-                hold_ns = now_ns
-            if hold_ns is not None and now_ns - hold_ns >= hold_s * 1e9:
-                break
+            step.status, step.anchor = status, anchor
+        yield step
         arm.step(arm_dt)
-    first = core.first_valid_anchor_ns
-    time_to_hold = None if hold_ns is None or first is None else (hold_ns - first) / 1e9
+
+
+def run_start(
+    scenario: Scenario,
+    orientation: str,
+    paradigm: str = "active",
+    hold_s: float = 1.0,
+    max_s: float = 8.0,
+    controller: dict | None = None,
+) -> dict:
+    """One closed-loop run; returns its time to hold, final truth errors and overshoots.
+
+    ``controller`` overrides fields of the :class:`ControllerSettings` built for the scenario.
+    """
+    world = World(scenario)
+    settings = controller_settings_for(scenario, orientation, paradigm, controller)
+    info = CameraSimulator(scenario, world).camera_info()
+    d_ref = settings.proximity_distance_m if paradigm == "proximity" else settings.d_ref_m
+    hold_ns: int | None = None
+    first_anchor_ns: int | None = None
+    errors: dict[str, list[float]] = {"lateral": [], "vertical": [], "depth": []}
+    bands: dict[str, list[float]] = {"lateral": [], "vertical": [], "depth": []}
+    final: dict[str, float] = {}
+    states: list[str] = []
+    last_state = None
+    for step in closed_loop(scenario, settings, max_s, world):
+        if step.status is None:
+            continue
+        status, pose, now_ns = step.status, step.pose, step.now_ns
+        if first_anchor_ns is None and step.anchor is not None and step.anchor.valid:
+            first_anchor_ns = now_ns
+        last_state = status.state
+        if not states or states[-1] != status.state.value:
+            states.append(status.state.value)
+        truth = world.truth(now_ns / 1e9, pose)
+        chest = pose.rotation().T @ (np.asarray(truth.chest_point_m) - pose.position())
+        band = max(law.MIN_DEAD_BAND_PX * chest[0] / info.fx, law.DEAD_BAND_METRIC_M)
+        for name, value, width in (
+            ("lateral", chest[1], band),
+            ("vertical", chest[2], band),
+            ("depth", chest[0] - d_ref, settings.depth_deadband_m),
+        ):
+            errors[name].append(float(value))
+            bands[name].append(width)
+        final = {
+            "lateral_m": float(chest[1]),
+            "vertical_m": float(chest[2]),
+            "depth_m": float(chest[0] - d_ref),
+            "incidence_deg": float(truth.incidence_deg),
+        }
+        if status.state is ControllerState.HOLD and hold_ns is None:
+            hold_ns = now_ns
+        if hold_ns is not None and now_ns - hold_ns >= hold_s * 1e9:
+            break
+    time_to_hold = None if hold_ns is None or first_anchor_ns is None else (hold_ns - first_anchor_ns) / 1e9
     return {
         "scenario": scenario.name,
         "subject_yaw_deg": scenario.subject.yaw_deg,
         "time_to_hold_s": time_to_hold,
         "final": final,
-        "held_at_end": core.state is ControllerState.HOLD,
+        "held_at_end": last_state is ControllerState.HOLD,
         "overshoots": {name: _overshoots(errors[name], bands[name]) for name in errors},
         "states": states,
     }

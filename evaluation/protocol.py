@@ -7,7 +7,7 @@ reference CSV). Every metric is a finite float or None when it has no data, neve
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -127,7 +127,8 @@ def evaluate(
     merge_tolerance_s: float = 1.0,
     match_fraction: float = 0.4,
     bi_max_intervals: int | None = None,
-) -> dict[str, float | int | None]:
+    return_errors: bool = False,
+) -> dict[str, Any]:
     """Score estimates against simulator truth with the paper's protocol [P] and our details [A].
 
     - **BI**: estimated breath peaks are the union of ``breath_peak_times_ns`` over the BR-valid
@@ -145,7 +146,8 @@ def evaluate(
     dict
         bi_mae_s, bi_rmse_s, bi_p95_s, bi_bias_s, bi_intervals, hr_mae_bpm, hr_rmse_bpm, hr_p95_bpm,
         hr_bias_bpm, hr_windows, hr_invalid, br_mae_bpm, br_rmse_bpm, br_p95_bpm, br_bias_bpm,
-        br_windows, br_invalid, windows, true_peaks, estimated_peaks.
+        br_windows, br_invalid, windows, true_peaks, estimated_peaks; with ``return_errors`` also
+        the signed per-window ``hr_errors_bpm`` and per-interval ``bi_errors_s`` (to pool subjects).
     """
     stamps, hr_truth, br_truth, beats, breaths = _truth_series(truths)
     hr_errors: list[float] = []
@@ -190,6 +192,9 @@ def evaluate(
     result["windows"] = len(estimates)
     result["true_peaks"] = int(true_peaks.size)
     result["estimated_peaks"] = int(estimated.size)
+    if return_errors:
+        result["hr_errors_bpm"] = [float(x) for x in hr_errors]
+        result["bi_errors_s"] = [float(x) for x in est_bi - true_bi]
     return result
 
 

@@ -15,10 +15,11 @@ white noise through two first-order sections (high-pass at 0.5 Hz, low-pass at 5
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
-from .geometry import Pose
+from .geometry import Pose, as_vec3
 from .scenario import Scenario
 
 _MAX_PITCH_RAD = math.radians(60.0)
@@ -98,9 +99,11 @@ class ArmModel:
 
     def _make_pose(self) -> Pose:
         position = self._position.value + self._jitter_m
-        return Pose(tuple(float(v) for v in position), float(self._yaw.value[0]), float(self._pitch.value[0]))
+        return Pose(as_vec3(position), float(self._yaw.value[0]), float(self._pitch.value[0]))
 
-    def set_target(self, position_m, yaw_rad: float, pitch_rad: float, max_speed_m_s: float) -> None:
+    def set_target(
+        self, position_m: Sequence[float] | np.ndarray, yaw_rad: float, pitch_rad: float, max_speed_m_s: float
+    ) -> None:
         """Command a new target pose.
 
         Parameters

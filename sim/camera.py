@@ -6,7 +6,8 @@ Optical frame: x right, y down, z forward, i.e. ``(-left, -up, forward)`` of the
 
 Intrinsics [A]: square pixels, ``fx = (W / 2) / tan(hfov / 2)`` (69 degrees, a RealSense D435-like colour
 camera), principal point at the image centre ``((W - 1) / 2, (H - 1) / 2)``, no distortion; depth is
-registered to colour.
+registered to colour. The default 320 x 240 is 4:3 so that shoulders and hips both fit from 0.8 m (a
+16:9 424 x 240 image loses the hips below 1 m) and a render costs a few milliseconds.
 
 Depth [A]: values are the optical z of the surface point (RealSense convention, not the ray length). The
 torso surface (the same World surface the radar sees, including breathing) is sampled
@@ -38,7 +39,7 @@ import numpy as np
 
 from activevital.common.messages import CameraInfo, Header
 
-from .geometry import Pose
+from .geometry import Pose, as_vec3
 from .scenario import Scenario
 from .world import World
 
@@ -119,7 +120,7 @@ class CameraSimulator:
     def camera_pose(self, radar_pose: Pose) -> Pose:
         """The camera's pose: the radar's orientation, offset by ``camera.offset_m`` in the mount frame."""
         position = radar_pose.position() + radar_pose.rotation() @ self._offset
-        return Pose(tuple(float(v) for v in position), radar_pose.yaw_rad, radar_pose.pitch_rad)
+        return Pose(as_vec3(position), radar_pose.yaw_rad, radar_pose.pitch_rad)
 
     @staticmethod
     def optical_rotation(pose: Pose) -> np.ndarray:

@@ -73,7 +73,13 @@ class Pose:
         direction /= norm
         yaw = math.atan2(direction[1], direction[0])
         pitch = -math.asin(float(np.clip(direction[2], -1.0, 1.0)))
-        return Pose(tuple(float(v) for v in position_m), yaw, pitch)
+        return Pose(as_vec3(position_m), yaw, pitch)
+
+
+def as_vec3(values) -> tuple[float, float, float]:
+    """A 3-tuple of Python floats from any length-3 sequence or array."""
+    x, y, z = (float(v) for v in values)
+    return (x, y, z)
 
 
 def angle_deg(a: np.ndarray, b: np.ndarray) -> float:

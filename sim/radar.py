@@ -7,8 +7,8 @@ r*d along the mount's left axis, sample n of a chirp,
 
 with f_i = S tau_i the true beat frequency, tau_ir = (2 R_i - r d sin(angle to the mount's left)) / c
 (the receiver offset's phase taken at the sampled sweep's centre frequency), f0 the frequency at the
-first sample [P for S, fs, f0; sampling lets frequencies above fs/2 alias]. The
-residual video phase (-S tau^2/2) is kept. ``H`` is the IF chain evaluated analytically at each beat
+first sample [P for S, fs, f0; sampling lets frequencies above fs/2 alias]. The residual video phase
+(-S tau^2/2) is kept. ``H`` is the IF chain evaluated analytically at each beat
 frequency: a 4th-order Butterworth anti-alias low-pass at ``aaf_cutoff_hz`` and a 2nd-order Butterworth
 high-pass at ``hpf_cutoff_hz`` (0.9 fs/2 and 80 kHz in the presets [A]), so no time-domain filter runs.
 
@@ -38,13 +38,18 @@ Scatterers:
   through the anti-alias filter's stop band. Nothing shadows the room behind the subject [A].
 - ``subject.present = false`` removes the torso's echo (an empty room); the calibration below still
   uses the subject's reference so that noise and ADC scale do not change.
-- Thermal noise: white Gaussian, its level set once so that the chest bin's SNR (max |X|^2 of the
-  Hann-windowed range FFT of one chirp over the noise power in a bin) equals ``snr_db`` with the radar
-  1 m in front of the chest anchor along its normal, aimed at it, body at rest; it then stays fixed in
-  ADC counts, so other geometries get the SNR their physics gives.
+- Thermal noise: white Gaussian (drawn by inverse-CDF lookup, tails cut at 4.3 sigma [A]). Its level
+  is set once so that the chest bin's SNR (max |X|^2 of the Hann-windowed range FFT of one chirp over
+  the noise power in a bin) equals ``snr_db`` with the radar 1 m in front of the chest anchor along its
+  normal, aimed at it, body at rest; it then stays fixed in ADC counts, so other geometries get the SNR
+  their physics gives.
 - Quantisation: the reference frame's peak (chest plus room plus leakage) plus 4 noise sigmas sits at
   -6 dBFS of the ``adc_bits`` ADC [A]; samples are rounded and clipped to the int16 rails, so a radar
   much closer than the reference, or strong clutter, saturates as a real front end does.
+
+No parameter encodes the paper's finding that an off-axis radar loses heart-rate accuracy: turning the
+torso moves the specular region of the convex facet surface away from the localised precordial motion
+and projects the anterior motion by cos(angle) (tests/test_sim_radar.py and test_sim_ordering.py).
 
 Determinism: the noise of frame ``frame_index`` comes from ``default_rng([seed, 0x52414441,
 frame_index])``, so a frame is a pure function of (scenario, frame index, time, pose).
@@ -52,10 +57,12 @@ frame_index])``, so a frame is a pure function of (scenario, frame index, time, 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtri
 
 from activevital.common.errors import ConfigError
 from activevital.common.messages import SPEED_OF_LIGHT_M_S, RadarConfig
@@ -71,6 +78,17 @@ _NOISE_PEAK_SIGMAS = 4.0
 _NOISE_STREAM = 0x52414441
 _REFERENCE_RANGE_M = 1.0
 _BLOCK = 128
+
+
+@functools.cache
+def _normal_table() -> np.ndarray:
+    """Standard normal quantiles at the centres of 65536 equal-probability cells, unit variance.
+
+    Indexing it with uniform 16-bit integers draws Gaussian noise (tails cut at 4.3 sigma) at a sixth of
+    the cost of ``standard_normal`` on the per-frame hot path.
+    """
+    table = ndtri((np.arange(65536) + 0.5) / 65536)
+    return (table / table.std()).astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -326,20 +344,21 @@ class RadarSimulator:
 
     def _scene(
         self, t_s: float, pose: Pose, rest: bool = False, body_only: bool = False
-    ) -> tuple[np.ndarray, ...]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Amplitude, range, phase step per chirp and receiver sine of every scatterer of a frame."""
         facets = self._facets
+        delta: np.ndarray | None = None
         if rest:
-            positions, delta = facets.rest_positions_m, None
+            positions = facets.rest_positions_m
+        elif not self.scenario.subject.present:
+            positions, delta = facets.rest_positions_m[:0], np.zeros((0, 3))
         else:
             cfg = self.config
             t_last = t_s + (cfg.chirps_per_frame - 1) * cfg.chirp_repetition_s
             positions = facets.positions_m(t_s)
-            delta = (facets.displacement_m(t_last) - facets.displacement_m(t_s))[
-                :, None
-            ] * self.world.anterior_axis + (self.world.body_offset_m(t_last) - self.world.body_offset_m(t_s))
-        if not (rest or self.scenario.subject.present):
-            positions, delta = positions[:0], delta[:0]
+            surface_step = facets.displacement_m(t_last) - facets.displacement_m(t_s)
+            body_step = self.world.body_offset_m(t_last) - self.world.body_offset_m(t_s)
+            delta = surface_step[:, None] * self.world.anterior_axis + body_step
         amp_b, rng_b, radial_b, unit_b, _ = self._body_scatterers(positions, delta, pose)
         steps = max(self.config.chirps_per_frame - 1, 1)
         dphase_b = (2.0 * self._k / steps) * radial_b
@@ -384,6 +403,11 @@ class RadarSimulator:
         self._counts_per_unit = _HEADROOM * full_scale / peak
 
     @property
+    def facet_count(self) -> int:
+        """[-] number of torso facets (before shadowing)."""
+        return len(self._facets.rest_positions_m)
+
+    @property
     def noise_sigma_counts(self) -> float:
         """[ADC counts] rms thermal noise per sample."""
         return self._noise_sigma * self._counts_per_unit
@@ -408,7 +432,8 @@ class RadarSimulator:
         rng = np.random.default_rng([self.scenario.seed, _NOISE_STREAM, frame_index])
         chirp_phase = 1e-3 * self.scenario.radar.phase_noise_mrad * rng.standard_normal(cfg.chirps_per_frame)
         clean = self._synthesise(*self._scene(t_s, radar_pose), chirp_phase)
-        noise = rng.standard_normal(clean.shape, dtype=np.float32)
+        table = _normal_table()
+        noise = table[rng.integers(0, len(table), clean.shape, dtype=np.uint16)]
         counts = clean * np.float32(self._counts_per_unit) + noise * np.float32(self.noise_sigma_counts)
         full_scale = 2 ** (cfg.adc_bits - 1) - 1
         np.rint(counts, out=counts)

@@ -22,7 +22,8 @@ Chest motion (dsp-and-sim.md 3.2 [A]): every point of the torso moves along the 
 ``g_b = (1 + 0.6 s((-z - 0.05) / 0.25)) (1 - 0.3 (l / a)^2) (0.5 + 0.5 max(frontness, 0))`` (``s`` a
 smoothstep: the abdomen moves 1.6x the upper chest, the sides less; 1 at the sternum at anchor height,
 so ``depth_mm`` is the sternum's peak-to-peak). ``g_h`` is a Gaussian of 4 cm sigma around the left
-precordium at ``l`` = +5 cm, ``z`` = -5 cm; ``bcg_mm`` moves the whole body. Waveforms and their event
+precordium at ``l`` = +5 cm, ``z`` = -5 cm; ``bcg_mm`` moves the whole body. The lateral rib motion of
+dsp-and-sim.md 3.2 is left out [A]: sideways motion barely changes the range of a radar in front. Waveforms and their event
 times: :mod:`activevital.sim.waveforms`.
 
 Chest point and keypoints: ``chest_point_m`` is the point of the torso surface that the paper's anchor

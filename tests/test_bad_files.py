@@ -138,7 +138,7 @@ def build_cases(tmp: Path) -> dict[str, Case]:
     cases["ti_cfg_bad_line"] = Case(
         ["import", "dca1000", str(cfg_dir / "adc_data.bin"), "--cfg", str(cfg_dir / "radar.cfg"),
          "--device", "xwr68xx", "-o", str(out_ti)],
-        [re.escape(str(cfg_dir / "radar.cfg")), r"line 7", r"frameCfg"],
+        [re.escape(str(cfg_dir / "radar.cfg")) + ":7:", r"frameCfg", r"expected an integer", r"four"],
         absent=(out_ti, out_ti.with_name(out_ti.name + ".partial")),
     )
     # ---- recordings given to evaluate and replay
@@ -204,8 +204,11 @@ def build_cases(tmp: Path) -> dict[str, Case]:
         [r"not_mcap\.mcap", r"not an MCAP"],
         absent=(out_rec,),
     )
+    out_missing = tmp / "rec_missing_out.mcap"
     cases["recover_missing"] = Case(
-        ["recover", str(tmp / "nowhere.mcap"), "-o", str(out_rec)], [r"nowhere\.mcap", r"not found"], absent=(out_rec,)
+        ["recover", str(tmp / "nowhere.mcap"), "-o", str(out_missing)],
+        [r"nowhere\.mcap", r"not found"],
+        absent=(out_missing,),
     )
     return cases
 

@@ -184,41 +184,46 @@ def test_frames_are_a_pure_function_of_index_time_and_pose():
     assert np.array_equal(a, b) and not np.array_equal(a, c)
 
 
+def chest_bin_phase(scenario: Scenario, pose: Pose, frames: int) -> tuple[np.ndarray, int]:
+    """Unwrapped phase of the strongest range bin (receiver 0, chirp 0) over ``frames`` frames."""
+    sim = RadarSimulator(scenario)
+    x = np.stack([sim.frame(i, 0.05 * i, pose)[0, 0] for i in range(frames)]).astype(float)
+    x -= x.mean(axis=1, keepdims=True)
+    spectra = np.fft.rfft(x * np.hanning(x.shape[1]), axis=1)
+    bin_ = int(np.argmax(np.abs(spectra).mean(axis=0)[5:])) + 5
+    return np.unwrap(np.angle(spectra[:, bin_])), bin_
+
+
 @pytest.mark.parametrize("yaw_deg", [-30.0, 30.0])
 def test_rotated_subject_loses_heart_power_in_the_chest_bin_as_the_facet_model_predicts(yaw_deg):
-    # Heart only (no breathing, constant HR): the chest-bin phase is the heart's apparent displacement.
+    # Heart only (no breathing, constant HR). The heart component of the chest-bin phase is the
+    # difference to a run without heart motion: same seed, hence the same noise draws, which cancel.
     # Linearised facet model: phi(t) = (4 pi / lambda) Re(sum_i w_i dR_i(t) / sum_i w_i), w_i the facet's
     # complex contribution to the bin, dR_i = (anterior . line_i) * g_h,i * heart displacement.
     heart = {"rate_bpm": 72.0, "displacement_mm": 0.4, "hrv_sdnn_ms": 0.0, "bcg_mm": 0.0}
+    frames = 60
     measured, predicted = {}, {}
     for yaw in (0.0, yaw_deg):
-        scenario = make(
-            {"yaw_deg": yaw, "breathing": {"depth_mm": 0.0}, "heart": heart, "sway_mm": 0.0},
-            CLEAN_RADAR,
-            NO_ROOM,
-        )
+        subject = {"yaw_deg": yaw, "breathing": {"depth_mm": 0.0}, "heart": heart, "sway_mm": 0.0}
+        scenario = make(subject, CLEAN_RADAR, NO_ROOM)
+        still = make({**subject, "heart": {**heart, "displacement_mm": 0.0}}, CLEAN_RADAR, NO_ROOM)
+        pose = Pose.looking_at(np.array([0.0, 0.0, 1.05]), np.asarray(scenario.subject.chest_position_m))
+        phase, bin_ = chest_bin_phase(scenario, pose, frames)
+        measured[yaw] = np.var(phase - chest_bin_phase(still, pose, frames)[0])
         sim = RadarSimulator(scenario)
-        chest = np.asarray(scenario.subject.chest_position_m)
-        pose = Pose.looking_at(np.array([0.0, 0.0, 1.05]), chest)
-        frames = np.stack([sim.frame(i, 0.05 * i, pose)[0, 0] for i in range(60)]).astype(float)
-        frames -= frames.mean(axis=1, keepdims=True)
-        window = np.hanning(frames.shape[1])
-        spectra = np.fft.rfft(frames * window, axis=1)
-        bin_ = int(np.argmax(np.abs(spectra).mean(axis=0)[5:])) + 5
-        phase = np.unwrap(np.angle(spectra[:, bin_]))
-        measured[yaw] = np.var(phase)
         scat = sim.scatterers(0.0, pose)
         body = scat.is_body
         # Hann-windowed DFT response of each facet's tone at the chosen bin.
-        n = np.arange(frames.shape[1])
+        n = np.arange(sim.config.samples_per_chirp)
+        window = np.hanning(len(n))
         omega = 2.0 * math.pi * scat.beat_frequency_hz[body] / sim.config.sample_rate_hz
-        tone = np.exp(1j * np.outer(omega, n)) @ (window * np.exp(-2j * math.pi * bin_ * n / frames.shape[1]))
+        tone = np.exp(1j * np.outer(omega, n)) @ (window * np.exp(-2j * math.pi * bin_ * n / len(n)))
         w = scat.amplitude[body] * tone
         gain = np.real(np.sum(w * scat.anterior_projection[body] * scat.heart_gain[body]) / np.sum(w))
-        heart_series = sim.world.heart.displacement(0.05 * np.arange(60)) * heart["displacement_mm"] * 1e-3
-        predicted[yaw] = np.var(4.0 * math.pi / sim.config.wavelength_m * gain * heart_series)
+        heart_m = sim.world.heart.displacement(0.05 * np.arange(frames)) * heart["displacement_mm"] * 1e-3
+        predicted[yaw] = np.var(4.0 * math.pi / sim.config.wavelength_m * gain * heart_m)
     ratio_db = 10.0 * math.log10(measured[yaw_deg] / measured[0.0])
-    assert ratio_db == pytest.approx(10.0 * math.log10(predicted[yaw_deg] / predicted[0.0]), abs=1.5)
+    assert ratio_db == pytest.approx(10.0 * math.log10(predicted[yaw_deg] / predicted[0.0]), abs=1.0)
     # More than the cos^2 projection of the paper's d cos(theta): the specular point leaves the precordium.
     assert ratio_db < 20.0 * math.log10(math.cos(math.radians(30.0))) - 6.0
 

@@ -80,6 +80,7 @@ def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
     from activevital.sim.geometry import Pose
     from activevital.sim.radar import RadarSimulator
     from activevital.sim.scenario import load_scenario
+    from activevital.sim.truth import TruthStream
     from activevital.sim.world import World
 
     scenario = load_scenario(settings.scenario)
@@ -107,12 +108,9 @@ def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
     )
     period = config.frame_period_s
     n_frames = int(scenario.duration_s / period)
-    truth_period = 1.0 / settings.truth_rate_hz
-    next_truth = 0.0
-    last_truth_t = -1e-9
+    truths = TruthStream(scenario, world, settings.truth_rate_hz)
     config_id = config.config_id()
     frame_index = 0
-    truth_seq = 0
     while not ctx.stop.is_set() and frame_index < n_frames:
         t = frame_index * period
         delay = (wall_time_ns(clock, t) - _now_ns()) / 1e9
@@ -134,30 +132,8 @@ def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
             )
         )
         ctx.count("frames")
-        while next_truth <= t + 1e-12:
-            truth = world.truth(next_truth, pose)
-            peaks, beats = world.events_between(last_truth_t, next_truth)
-            truth_pub.put(
-                SimTruth(
-                    header=Header(stamp_ns=int(round(next_truth * 1e9)), frame_id="base", seq=truth_seq),
-                    scenario=scenario.name,
-                    seed=scenario.seed,
-                    br_bpm=truth.br_bpm,
-                    hr_bpm=truth.hr_bpm,
-                    breath_peak_times_ns=[int(round(p * 1e9)) for p in peaks],
-                    beat_times_ns=[int(round(b * 1e9)) for b in beats],
-                    chest_point_m=tuple(float(x) for x in truth.chest_point_m),
-                    chest_normal=tuple(float(x) for x in truth.chest_normal),
-                    radar_position_m=tuple(float(x) for x in pose.position_m),
-                    range_m=truth.range_m,
-                    incidence_deg=truth.incidence_deg,
-                    off_axis_deg=truth.off_axis_deg,
-                    body_moving=truth.body_moving,
-                )
-            )
-            truth_seq += 1
-            last_truth_t = next_truth
-            next_truth += truth_period
+        for truth in truths.due(t, pose):
+            truth_pub.put(truth)
         frame_index += 1
         ctx.detail["sensor_time_s"] = f"{sensor_time_s(clock):.2f}"
     ctx.detail["finished"] = "true"

@@ -17,9 +17,47 @@ from pydantic import BaseModel, ConfigDict, Field
 from activevital.common import codec
 from activevital.common.bus import BusSettings
 from activevital.common.errors import ActiveVitalError
-from activevital.common.keys import liveliness_key, robot_prefix, status_key
+from activevital.common.keys import Stream, liveliness_key, robot_prefix, status_key
+from activevital.common.messages import (
+    ArmCommand,
+    ArmState,
+    CameraInfo,
+    ChestAnchor,
+    ControllerStatus,
+    EStop,
+    Image,
+    Keypoints2D,
+    Message,
+    RadarConfig,
+    RadarFrame,
+    SimClock,
+    SimTruth,
+    VitalsEstimate,
+    VitalsWaveform,
+)
 from activevital.common.recording import DEFAULT_CHUNK_BYTES, RecordingWriter
 from activevital.common.service import ServiceContext, run_service
+
+
+# The architecture's key table: a sample of another type on one of these streams is rejected, so that
+# one misdirected message cannot claim the channel and get every later valid sample refused.
+STREAM_TYPES: dict[str, type[Message]] = {
+    Stream.RADAR_CONFIG.value: RadarConfig,
+    Stream.RADAR_FRAMES.value: RadarFrame,
+    Stream.CAMERA_INFO.value: CameraInfo,
+    Stream.CAMERA_COLOR.value: Image,
+    Stream.CAMERA_DEPTH.value: Image,
+    Stream.VISION_KEYPOINTS.value: Keypoints2D,
+    Stream.VISION_CHEST.value: ChestAnchor,
+    Stream.ARM_COMMAND.value: ArmCommand,
+    Stream.ARM_STATE.value: ArmState,
+    Stream.ARM_ESTOP.value: EStop,
+    Stream.CONTROLLER_STATUS.value: ControllerStatus,
+    Stream.VITALS_ESTIMATE.value: VitalsEstimate,
+    Stream.VITALS_WAVEFORM.value: VitalsWaveform,
+    Stream.SIM_TRUTH.value: SimTruth,
+    Stream.SIM_CLOCK.value: SimClock,
+}
 
 
 class RecorderSettings(BaseModel):
@@ -78,8 +116,9 @@ def _drain(ctx: ServiceContext, writer: RecordingWriter, inbox: deque, own: set[
         full_key, payload, log_time = inbox.popleft()
         if full_key in own:
             continue
+        parts = full_key.split("/", 2)
         try:
-            message = codec.decode(payload)
+            message = codec.decode(payload, STREAM_TYPES.get(parts[2]) if len(parts) == 3 else None)
             writer.write(full_key, payload, log_time, message.header.stamp_ns)
             ctx.count("recorded")
         except ActiveVitalError as exc:
