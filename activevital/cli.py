@@ -8,7 +8,14 @@ traceback.
 
 from __future__ import annotations
 
-import argparse
+import os
+
+# One BLAS thread per process: the services are many small processes on few cores, and a threaded
+# OpenBLAS made the radar simulator 7x slower on a busy 2-core machine. Set before numpy loads.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
 import json
 import logging
 import sys

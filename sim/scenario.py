@@ -209,9 +209,12 @@ class Arm(_Section):
 class Camera(_Section):
     """The RGB-D camera riding on the arm."""
 
-    width: int = Field(default=320, ge=32, le=1920, description="[px] image width")
-    height: int = Field(default=240, ge=32, le=1080, description="[px] image height")
-    hfov_deg: float = Field(default=69.0, gt=10.0, lt=170.0, description="[deg] horizontal field of view")
+    # [A] 640 x 480 at 87 degrees (a RealSense D435's depth field of view): with 69 degrees the hips
+    # leave the image once the radar is centred on the chest at D_ref = 0.8 m (the camera rides above
+    # the radar), and at 320 x 240 the 5 px dead band alone is 2.4 cm at D_ref.
+    width: int = Field(default=640, ge=32, le=1920, description="[px] image width")
+    height: int = Field(default=480, ge=32, le=1080, description="[px] image height")
+    hfov_deg: float = Field(default=87.0, gt=10.0, lt=170.0, description="[deg] horizontal field of view")
     offset_m: Vec3 = Field(
         default=(0.0, 0.0, 0.06),
         description="[m] camera centre relative to the radar, mount frame (forward, left, up)",

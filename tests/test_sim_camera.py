@@ -16,10 +16,14 @@ QUIET = {"sway_mm": 0.0, "breathing": {"depth_mm": 0.0}, "heart": {"displacement
 NO_NOISE = {"keypoint_px": 0.0, "keypoint_dropout": 0.0, "depth_mm": 0.0, "depth_invalid_fraction": 0.0}
 
 
+SMALL = {"width": 320, "height": 240, "hfov_deg": 69.0}
+"""The small camera these tests' pixel numbers are worked out for (the default is larger)."""
+
+
 def camera(subject=None, noise=None, camera_settings=None) -> CameraSimulator:
     return CameraSimulator(
         Scenario.model_validate(
-            {"seed": 2, "subject": subject or {}, "noise": noise or {}, "camera": camera_settings or {}}
+            {"seed": 2, "subject": subject or {}, "noise": noise or {}, "camera": camera_settings or SMALL}
         )
     )
 

@@ -408,7 +408,7 @@ def _gap_explained(before_ns: int, after_ns: int, windows: list[tuple[int, int]]
 
 
 def test_the_recording_has_every_sample_published_while_connected(deployment):
-    from activevital.common.messages import ArmCommand, ArmState, ControllerStatus
+    from activevital.common.messages import ArmCommand, ArmState, ControllerStatus, Status
     from activevital.common.recording import read_recording
 
     d = deployment
@@ -428,7 +428,7 @@ def test_the_recording_has_every_sample_published_while_connected(deployment):
     for rec in read_recording(d.record):
         message = rec.decode()
         stream = rec.key.split("/", 2)[2]
-        if stream.endswith("/status") or stream.startswith("sim/clock"):
+        if isinstance(message, Status):
             continue
         seq = message.header.seq
         counts[stream] = counts.get(stream, 0) + 1

@@ -109,6 +109,18 @@ class VitalsSettings(BaseModel):
     invalidate_on_motion: bool = Field(
         default=True, description="[-] body or arm motion makes the window invalid"
     )
+    max_period_error: float = Field(
+        default=0.25,
+        gt=0,
+        lt=0.5,
+        description="[frame periods] a frame stamped further than this off the period grid marks its window frame_rate [A]",
+    )
+    max_filled_fraction: float = Field(
+        default=0.05,
+        ge=0,
+        le=1,
+        description="[-] share of interpolated (lost) frames above which a window is invalid (frame_rate) [A]",
+    )
     max_gap_periods: float = Field(
         default=3.0, ge=1.5, description="[frame periods] larger stamp gaps are time jumps"
     )
@@ -205,7 +217,7 @@ class VitalsPipeline:
     Attributes
     ----------
     counters : dict of str to int
-        frames, windows, gaps (filled), gap_frames, time_jumps, config_mismatch, no_config, bad_shape,
+        frames, windows, gaps (filled), gap_frames, time_jumps, off_rate_frames (stamped off the period grid), config_mismatch, no_config, bad_shape,
         defective_frames, anchors, statuses, late_context, bin_switches.
     """
 
@@ -219,6 +231,7 @@ class VitalsPipeline:
                 "gaps",
                 "gap_frames",
                 "time_jumps",
+                "off_rate_frames",
                 "config_mismatch",
                 "no_config",
                 "bad_shape",
@@ -337,6 +350,12 @@ class VitalsPipeline:
                     fill_stamp = self._last_stamp + round(fraction * step)
                     results += self._advance(fill_stamp)
                     ring.append(previous + fraction * (profile - previous), fill_stamp, 0, True)
+            if self._last_stamp is not None:  # not reset: the step must be a whole number of periods
+                periods = step / self._period_ns
+                if round(periods) < 1 or abs(periods - round(periods)) > self.settings.max_period_error:
+                    # a changed frame rate: the algorithms would read the slow time at the wrong rate
+                    defects |= int(FrameDefect.FRAME_RATE)
+                    self.counters["off_rate_frames"] += 1
         if self._first_stamp is None:
             self._first_stamp = stamp
             self._next_check = _grid_at_or_after(stamp + 1, self._check_ns)
@@ -460,6 +479,8 @@ class VitalsPipeline:
         flags += [name for bit, name in FLAG_NAMES.items() if defects & bit]
         if ring.filled[span].any():
             flags.append("gap")
+            if ring.filled[span].mean() > self.settings.max_filled_fraction and "frame_rate" not in flags:
+                flags.append("frame_rate")  # e.g. a source at half the configured rate: half is invented
 
         receivers = profiles[:, :1, :] if s.rx_combine == "rx1" else profiles
         chest_rx = receivers[:, :, chest_bin].T
@@ -486,7 +507,7 @@ class VitalsPipeline:
                 phase, fs, self._wavelength, bin_signal=chest, neighbour_signals=neighbours
             )
             flags += [flag for flag in result.flags if flag not in flags]
-        trusted = not defects and not ((body or arm or "motion" in flags) and s.invalidate_on_motion)
+        trusted = not defects and "frame_rate" not in flags and not ((body or arm or "motion" in flags) and s.invalidate_on_motion)
         hr = br = hr_quality = br_quality = None
         peak_ns: list[int] = []
         breath_mm = heart_mm = np.zeros(count, dtype=np.float32)

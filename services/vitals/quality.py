@@ -17,6 +17,7 @@ class FrameDefect(IntFlag):
     SATURATED = 2  # samples at the ADC rails, or the source's SATURATED flag
     STUCK_RX = 4  # one receiver's samples are all equal: a dead or stuck channel
     INCOMPLETE = 8  # the source's INCOMPLETE flag or missing bytes (zero-filled)
+    FRAME_RATE = 16  # stamped off the configured frame period: the slow-time rate is not the config's
 
 
 FLAG_NAMES: dict[FrameDefect, str] = {
@@ -24,6 +25,7 @@ FLAG_NAMES: dict[FrameDefect, str] = {
     FrameDefect.SATURATED: "saturated",
     FrameDefect.STUCK_RX: "stuck_rx",
     FrameDefect.INCOMPLETE: "incomplete",
+    FrameDefect.FRAME_RATE: "frame_rate",
 }
 
 
