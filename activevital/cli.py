@@ -134,7 +134,9 @@ def _cmd_arm(a: argparse.Namespace) -> int:
     else:
         from activevital.services.controller.arms.sim import ArmSettings as Ros2ArmSettings  # type: ignore[assignment]
         from activevital.services.controller.arms.sim import main  # type: ignore[assignment]
-    return main(_settings(Ros2ArmSettings, "arm", a, {"driver": a.driver}))
+    return main(
+        _settings(Ros2ArmSettings, "arm", a, {"driver": a.driver, "max_command_age_s": a.max_command_age})
+    )
 
 
 def _cmd_vitals(a: argparse.Namespace) -> int:
@@ -330,6 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("arm", _cmd_arm, "an arm driver: the simulated arm or a ROS 2 bridge")
     p.add_argument("--driver", choices=["sim", "ros2"], default="sim")
+    p.add_argument(
+        "--max-command-age", type=float, help="commands older than this [s, sensor time] are refused"
+    )
 
     p = add("vitals", _cmd_vitals, "breathing and heart rate from the radar frames")
     p.add_argument("--algorithm", help="activevital, second-order-de, bandpass, scattering-model, ti")

@@ -33,6 +33,7 @@ from activevital.common.messages import ControllerStatus, SimTruth, VitalsEstima
 ROBOT_ID = "demo"
 STOP_GRACE_S = 5.0
 ANCHOR_MAX_AGE_S = 0.5
+COMMAND_MAX_AGE_S = 0.5
 
 
 @dataclass
@@ -189,7 +190,18 @@ def run_demo(options: DemoOptions) -> int:
             ("recorder", ["record", "-o", str(record)]),
             ("vitals", ["vitals", "--algorithm", options.algorithm]),
             ("controller", ["controller", "--config", str(_controller_config(scenario, options, log_dir))]),
-            ("arm", ["arm", "--driver", "sim"]),
+            # The arm refuses commands older than this in sensor time; it scales with the speed like
+            # the controller's anchor age (see _controller_config).
+            (
+                "arm",
+                [
+                    "arm",
+                    "--driver",
+                    "sim",
+                    "--max-command-age",
+                    str(COMMAND_MAX_AGE_S * max(1.0, options.speed)),
+                ],
+            ),
             ("vision", ["vision", "--keypoints", "sim"]),
             ("camera", ["camera", "--driver", "sim"]),
         ]

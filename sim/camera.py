@@ -43,6 +43,7 @@ from .geometry import Pose, as_vec3
 from .scenario import Scenario
 from .world import World
 
+_KEYPOINT_STREAM = 0xC0DE
 _NOISE_STREAM = 0x43414D
 _MIN_RANGE_M = 0.5
 _EDGE_JUMP_M = 0.1
@@ -216,8 +217,18 @@ class CameraSimulator:
         noisy = depth_m + sigma * rng.standard_normal((height, width), dtype=np.float32)
         depth = np.where(valid, np.clip(np.rint(noisy / cam.depth_scale_m), 1, 65535), 0).astype(np.uint16)
 
-        keypoints, scores = self._keypoints(keypoints_px, rng, t_s, radar_pose)
+        keypoints, scores = self.keypoints(t_s, radar_pose)
         return CameraFrame(color_bgr=color, depth=depth, keypoints_px=keypoints, keypoint_scores=scores)
+
+    def keypoints(self, t_s: float, radar_pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """The noisy projected keypoints of :meth:`render` at ``t_s``, without drawing any image.
+
+        Their noise has its own seeded stream, so these are the very keypoints ``render`` returns;
+        the simulated keypoint source of the vision service uses this instead of rendering twice.
+        """
+        rng = np.random.default_rng([self.scenario.seed, _KEYPOINT_STREAM, round(abs(t_s) * 1e6)])
+        pixels, _ = self.project(self.world.keypoints_3d(t_s), radar_pose)
+        return self._keypoints(pixels, rng, t_s, radar_pose)
 
     def _draw_limbs(
         self, color: np.ndarray, pixels: np.ndarray, points_m: np.ndarray, radar_pose: Pose

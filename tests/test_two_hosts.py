@@ -86,6 +86,7 @@ class Deployment:
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     router_down: list[tuple[int, int]] = field(default_factory=list)
     link_down: list[tuple[int, int]] = field(default_factory=list)
+    vision_recovered: list[tuple[int, int]] = field(default_factory=list)
     attack_window: tuple[int, int] | None = None
 
     def start(self, name: str, ns: str, env: dict[str, str], *args: str) -> subprocess.Popen:
@@ -397,9 +398,10 @@ def test_vision_host_cut_off_and_restored(deployment):
     finally:
         _ip("-n", d.robot_ns, "link", "set", d.robot_veth, "up")
     d.link_down.append((cut, time.time_ns()))
+    d.vision_recovered.append((cut, time.time_ns()))
     first = wait_until("vision back after the cut", lambda: (n := _vision_anchors(d)) > 0 and n, 60, 1.0)
     wait_until("vision publishing again", lambda: _vision_anchors(d) > first, 30, 1.0)
-    d.link_down[-1] = (cut, time.time_ns())
+    d.vision_recovered[-1] = (cut, time.time_ns())
     d.assert_running()
 
 
@@ -436,7 +438,8 @@ def test_the_recording_has_every_sample_published_while_connected(deployment):
             gaps.setdefault(stream, []).append((last[stream][0], seq, last[stream][1], rec.log_time_ns))
         if stream not in last or seq > last[stream][0]:
             last[stream] = (seq, rec.log_time_ns)
-        in_cut = any(s + int(2e9) <= rec.log_time_ns <= e - int(1e9) for s, e in d.link_down)
+        # From 2 s into the cut (the anchor has gone stale) to the moment the link comes back.
+        in_cut = any(s + int(2e9) <= rec.log_time_ns <= e for s, e in d.link_down)
         if isinstance(message, ArmCommand):
             if in_cut:
                 stops_in_cut += message.stop
@@ -455,7 +458,7 @@ def test_the_recording_has_every_sample_published_while_connected(deployment):
     vision_keys = {"vision/chest", "vision/keypoints"}
     unexplained = {}
     for stream, found in gaps.items():
-        windows = d.router_down + (d.link_down if stream in vision_keys else [])
+        windows = d.router_down + (d.vision_recovered if stream in vision_keys else [])
         bad = [g for g in found if not _gap_explained(g[2], g[3], windows, slack)]
         if bad:
             unexplained[stream] = bad

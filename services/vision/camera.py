@@ -37,7 +37,10 @@ class CameraSettings(BaseModel):
     width: int = Field(default=640, gt=0, description="[px] requested width (realsense, opencv)")
     height: int = Field(default=480, gt=0, description="[px] requested height (realsense, opencv)")
     jpeg_quality: int = Field(default=85, ge=1, le=100, description="[-] JPEG quality of camera/color")
-    depth_codec: Literal["png", "zstd16"] = Field(default="png", description="[enum] lossless depth codec")
+    depth_codec: Literal["png", "zstd16"] = Field(
+        default="zstd16",
+        description="[enum] lossless depth codec (zstd: about 5x cheaper than PNG at 640 x 480)",
+    )
     device: str = Field(
         default="0", description="[-] opencv: V4L2 index or video file; realsense: serial ('' = first)"
     )

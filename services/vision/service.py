@@ -84,7 +84,12 @@ def main(settings: VisionSettings) -> int:
                 for older in [s for s in depths if s < stamp]:
                     depths.pop(older)
                 try:
-                    color = decode_image(color_msg)
+                    # Simulated keypoints need only the image size; ViTPose needs the pixels.
+                    color = (
+                        decode_image(color_msg)
+                        if source.needs_pixels
+                        else np.empty((color_msg.height, color_msg.width, 0), np.uint8)
+                    )
                     depth = decode_image(depth_msg)
                     header = Header(stamp_ns=stamp, frame_id="camera_optical", seq=seq)
                     points, scores, box = source.keypoints(stamp, color)
@@ -121,6 +126,8 @@ def main(settings: VisionSettings) -> int:
 
 
 class _VitPoseSource:
+    needs_pixels = True
+
     def __init__(self, settings: VisionSettings) -> None:
         from activevital.common.errors import ConfigError
         from activevital.services.vision.pose.vitpose import VitPoseEstimator
@@ -142,6 +149,8 @@ class _VitPoseSource:
 
 class _SimSource:
     """Keypoints of the simulated body, projected at the arm pose in force at the image stamp."""
+
+    needs_pixels = False
 
     def __init__(self, ctx: ServiceContext) -> None:
         from activevital.common.simclock import wait_for_clock
@@ -175,8 +184,7 @@ class _SimSource:
         for stamp, candidate in self.poses:
             if stamp <= stamp_ns:
                 pose = candidate
-        frame = self.camera.render(stamp_ns / 1e9, pose)  # type: ignore[arg-type]
-        points, scores = frame.keypoints_px, frame.keypoint_scores
+        points, scores = self.camera.keypoints(stamp_ns / 1e9, pose)  # type: ignore[arg-type]
         h, w = color.shape[:2]
         return points, scores, (0.0, 0.0, float(w), float(h))
 

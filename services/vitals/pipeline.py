@@ -352,7 +352,13 @@ class VitalsPipeline:
                     ring.append(previous + fraction * (profile - previous), fill_stamp, 0, True)
             if self._last_stamp is not None:  # not reset: the step must be a whole number of periods
                 periods = step / self._period_ns
-                if round(periods) < 1 or abs(periods - round(periods)) > self.settings.max_period_error:
+                # lost frames come alone or in bursts; a gap after every frame is a slower source
+                self._gap_run = self._gap_run + 1 if round(periods) >= 2 else 0
+                if (
+                    round(periods) < 1
+                    or abs(periods - round(periods)) > self.settings.max_period_error
+                    or self._gap_run >= 3
+                ):
                     # a changed frame rate: the algorithms would read the slow time at the wrong rate
                     defects |= int(FrameDefect.FRAME_RATE)
                     self.counters["off_rate_frames"] += 1
@@ -394,6 +400,7 @@ class VitalsPipeline:
         self._next_check = 0
         self._next_end = 0
         self._last_end: int | None = None
+        self._gap_run = 0
         self._windows_since_reset = 0
         self._pending_flags: list[str] = ["time_jump"] if time_jump else []
 
