@@ -8,16 +8,10 @@ traceback.
 
 from __future__ import annotations
 
-import os
-
-# One BLAS thread per process: the services are many small processes on few cores, and a threaded
-# OpenBLAS made the radar simulator 7x slower on a busy 2-core machine. Set before numpy loads.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
-
-import argparse  # noqa: E402
+import argparse
 import json
 import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -426,6 +420,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``activevital`` command."""
+    # One BLAS thread per process: the services are many small processes on few cores, and a threaded
+    # OpenBLAS made the radar simulator 7x slower on a busy 2-core machine. numpy is imported lazily by
+    # the subcommands, so this still comes before it loads.
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(

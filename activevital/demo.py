@@ -349,11 +349,19 @@ def _summarise(options: DemoOptions, scenario: str, seed: int, record: Path, pro
         "duration_s": options.duration_s,
         "speed": options.speed,
         **metrics,
-        "alignment": alignment_summary(run),
+        "alignment": alignment_summary(run, d_ref_m=_standoff(options)),
         "recording": str(record),
         "problems": problems,
     }
     return summary
+
+
+def _standoff(options: DemoOptions) -> float:
+    """[m] the distance the controller regulates to in this paradigm (depth errors are against it)."""
+    from activevital.services.controller.core import ControllerSettings
+
+    defaults = ControllerSettings()
+    return defaults.proximity_distance_m if options.paradigm == "proximity" else defaults.d_ref_m
 
 
 def _print_summary(summary: dict, say) -> None:

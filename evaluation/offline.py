@@ -199,7 +199,11 @@ def alignment_summary(
     time_to_align = None
     if first_anchor is not None and first_hold is not None and first_hold >= first_anchor:
         time_to_align = (first_hold - first_anchor) / 1e9
-    last = run.statuses[-1] if run.statuses else None
+    # The state that counts is the one at the end of the scenario, not after it: once the simulated
+    # camera has stopped, the controller rightly reports the anchor lost.
+    end_ns = run.frames[-1].header.stamp_ns if run.frames else None
+    in_run = [s for s in run.statuses if end_ns is None or s.header.stamp_ns <= end_ns]
+    last = in_run[-1] if in_run else None
     result: dict[str, Any] = {
         "aligned": bool(last is not None and last.aligned),
         "final_state": last.state.value if last is not None else None,

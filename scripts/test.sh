@@ -7,5 +7,5 @@ scripts/setup.sh dev
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 ruff check .
 ruff format --check .
-mypy
+scripts/typecheck.sh
 python -m pytest -q -p no:cacheprovider "$@"

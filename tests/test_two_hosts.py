@@ -456,8 +456,13 @@ def test_the_recording_has_every_sample_published_while_connected(deployment):
     assert stops_in_cut > 0 and moves_in_cut == 0, (stops_in_cut, moves_in_cut)
     assert states_in_cut and set(states_in_cut) <= {"lost", "acquire"}, states_in_cut
     vision_keys = {"vision/chest", "vision/keypoints"}
+    # Images are published with drop-when-congested by design (a newer one replaces them), and the
+    # controller numbers its steps, not its commands: neither promises consecutive seqs per key.
+    not_gapless = {"camera/color", "camera/depth", "arm/command"}
     unexplained = {}
     for stream, found in gaps.items():
+        if stream in not_gapless:
+            continue
         windows = d.router_down + (d.vision_recovered if stream in vision_keys else [])
         bad = [g for g in found if not _gap_explained(g[2], g[3], windows, slack)]
         if bad:

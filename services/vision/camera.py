@@ -74,7 +74,9 @@ def main(settings: CameraSettings) -> int:
             if item is None:
                 continue
             info = info_box[-1]
-            if published_info is None or info != published_info:
+            # Again every `fps` frames (1 s), not only on change: a vision or controller process that
+            # restarts (as systemd would) gets the intrinsics without the camera restarting too.
+            if published_info is None or info != published_info or seq % max(1, round(settings.fps)) == 0:
                 info_pub.put(
                     info.model_copy(
                         update={"header": Header(stamp_ns=item.stamp_ns, frame_id="camera_optical")}
