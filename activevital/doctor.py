@@ -291,7 +291,7 @@ def run_doctor(
         zsession = _open(bus, timeout_s)
     except Exception as exc:  # zenoh raises its own ZError; every cause reads the same to the user
         problems.append(
-            f"cannot reach the router at {', '.join(bus.connect) or '(no endpoint)'}: {exc}. "
+            f"cannot reach the router at {', '.join(bus.connect) or '(no endpoint)'}: {str(exc).rstrip('.')}. "
             "Is activevital-router running on the robot, is the address right, and (TLS) are this "
             "computer's certificate and the CA the ones the router trusts? A refused certificate "
             "looks like a timeout."

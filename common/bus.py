@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Literal, TypeVar
+from typing import Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -130,7 +130,7 @@ def open_session(settings: BusSettings):  # -> zenoh.Session
 
 
 @contextmanager
-def session(settings: BusSettings) -> Iterator[object]:
+def session(settings: BusSettings) -> Iterator[Any]:
     """A Zenoh session closed on exit, whatever happens (a live Python callback would hang the exit)."""
     s = open_session(settings)
     try:

@@ -78,8 +78,8 @@ def encode(message: Message) -> bytes:
         return b"".join((prefix, _U32.pack(len(meta)), meta, b"\x00"))
     meta = message.__pydantic_serializer__.to_json(message, exclude=exclude)
     meta = meta[:-1] + (b"," if len(meta) > 2 else b"") + placeholders + b"}"
-    parts = [prefix, _U32.pack(len(meta)), meta, _U8.pack(len(names))]
-    buffers = []
+    parts: list[bytes | memoryview] = [prefix, _U32.pack(len(meta)), meta, _U8.pack(len(names))]
+    buffers: list[bytes | memoryview] = []
     for name in names:
         value: np.ndarray = getattr(message, name)
         if value.dtype.byteorder == ">" or not value.data.c_contiguous:

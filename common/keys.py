@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import re
-from enum import Enum
+from enum import StrEnum
 
 ROOT = "activevital"
 _ROBOT_ID = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
 
 
-class Stream(str, Enum):
+class Stream(StrEnum):
     """Every stream of the architecture's key table."""
 
     RADAR_CONFIG = "radar/config"

@@ -17,7 +17,7 @@ Pixel coordinates are OpenCV's: ``u`` to the right, ``v`` down, origin at the to
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import Enum, StrEnum
 from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
@@ -26,6 +26,12 @@ from pydantic.json_schema import JsonSchemaValue
 from pydantic_core import core_schema
 
 Vec3 = tuple[float, float, float]
+
+
+def vec3(values: Any) -> Vec3:
+    """A :data:`Vec3` of Python floats from any length-3 sequence or array (raises ValueError otherwise)."""
+    x, y, z = (float(v) for v in values)
+    return (x, y, z)
 
 
 class ArraySpec:
@@ -242,14 +248,15 @@ class CameraInfo(Message):
     )
 
 
+ImageEncoding = Literal["rgb8", "bgr8", "mono16", "jpeg", "png", "zstd16"]
+
+
 class Image(Message):
     """A colour or depth image, raw or encoded."""
 
     schema_name: ClassVar[str] = "activevital.Image"
 
-    encoding: Literal["rgb8", "bgr8", "mono16", "jpeg", "png", "zstd16"] = Field(
-        description="[enum] raw pixel layout, or the codec of an encoded payload"
-    )
+    encoding: ImageEncoding = Field(description="[enum] raw pixel layout, or the codec of an encoded payload")
     width: int = Field(gt=0, le=8192, description="[px] image width")
     height: int = Field(gt=0, le=8192, description="[px] image height")
     data: Annotated[np.ndarray, ArraySpec(("uint8", "uint16"))] = Field(
@@ -331,7 +338,7 @@ class ArmState(Message):
     )
 
 
-class ControllerState(str, Enum):
+class ControllerState(StrEnum):
     """States of the alignment state machine."""
 
     IDLE = "idle"

@@ -225,7 +225,9 @@ def summary(path: str | Path) -> dict[str, Any]:
         try:
             s = reader.get_summary()
         except (McapError, ValueError, EOFError, OSError, struct.error) as exc:
-            raise RecordingError(f"{p}: recording is damaged ({exc}); try `activevital recover {p}`") from None
+            raise RecordingError(
+                f"{p}: recording is damaged ({exc}); try `activevital recover {p}`"
+            ) from None
         if s is None or s.statistics is None:
             raise RecordingError(
                 f"{p}: recording has no summary (unfinished?); try `activevital recover {p}`"

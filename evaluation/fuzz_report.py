@@ -67,7 +67,9 @@ def seed_messages() -> dict[type[m.Message], m.Message]:
             adc=rng.integers(-2000, 2000, (3, 2, 16)).astype(np.int16),
         ),
         m.CameraInfo(header=h, width=64, height=48, fx=60.0, fy=60.0, cx=31.5, cy=23.5),
-        m.Image(header=h, encoding="mono16", width=4, height=3, data=np.arange(12, dtype=np.uint16).reshape(3, 4)),
+        m.Image(
+            header=h, encoding="mono16", width=4, height=3, data=np.arange(12, dtype=np.uint16).reshape(3, 4)
+        ),
         m.Keypoints2D(
             header=h,
             image_width=64,
@@ -77,26 +79,54 @@ def seed_messages() -> dict[type[m.Message], m.Message]:
             box_px=(0.0, 0.0, 64.0, 48.0),
         ),
         m.ChestAnchor(
-            header=h, valid=True, u_px=33.0, v_px=20.5, depth_m=0.8, point_m=(0.0, -0.05, 0.8),
-            normal=(0.0, 0.0, -1.0), image_width=64, image_height=48,
+            header=h,
+            valid=True,
+            u_px=33.0,
+            v_px=20.5,
+            depth_m=0.8,
+            point_m=(0.0, -0.05, 0.8),
+            normal=(0.0, 0.0, -1.0),
+            image_width=64,
+            image_height=48,
         ),
         m.ArmCommand(header=h, position_m=(0.1, 0.2, 0.95), yaw_rad=0.1, pitch_rad=-0.05),
         m.ArmState(header=h, position_m=(0.1, 0.2, 0.95), yaw_rad=0.1, pitch_rad=0.0, speed_m_s=0.0),
         m.EStop(header=h, engaged=True, reason="fuzz"),
         m.ControllerStatus(header=h, state=m.ControllerState.HOLD, paradigm="active", incidence_deg=3.0),
         m.VitalsEstimate(
-            header=h, algorithm="activevital", window_start_ns=0, window_end_ns=2, hr_bpm=70.0,
-            br_bpm=12.0, range_bin=3, range_m=0.8, frames=40,
+            header=h,
+            algorithm="activevital",
+            window_start_ns=0,
+            window_end_ns=2,
+            hr_bpm=70.0,
+            br_bpm=12.0,
+            range_bin=3,
+            range_m=0.8,
+            frames=40,
         ),
         m.VitalsWaveform(
-            header=h, algorithm="activevital", window_start_ns=0, sample_rate_hz=20.0,
-            breath_mm=rng.normal(size=40).astype(np.float32), heart_mm=rng.normal(size=40).astype(np.float32),
+            header=h,
+            algorithm="activevital",
+            window_start_ns=0,
+            sample_rate_hz=20.0,
+            breath_mm=rng.normal(size=40).astype(np.float32),
+            heart_mm=rng.normal(size=40).astype(np.float32),
         ),
         m.SimTruth(
-            header=h, scenario="aligned", seed=1, br_bpm=12.0, hr_bpm=72.0, chest_point_m=(1.0, 0.0, 1.05),
-            chest_normal=(-1.0, 0.0, 0.0), radar_position_m=(0.2, 0.0, 1.05), range_m=0.8, incidence_deg=2.0,
+            header=h,
+            scenario="aligned",
+            seed=1,
+            br_bpm=12.0,
+            hr_bpm=72.0,
+            chest_point_m=(1.0, 0.0, 1.05),
+            chest_normal=(-1.0, 0.0, 0.0),
+            radar_position_m=(0.2, 0.0, 1.05),
+            range_m=0.8,
+            incidence_deg=2.0,
         ),
-        m.SimClock(header=h, epoch_wall_ns=1, speed=4.0, duration_s=40.0, scenario="aligned", scenario_json="{}"),
+        m.SimClock(
+            header=h, epoch_wall_ns=1, speed=4.0, duration_s=40.0, scenario="aligned", scenario_json="{}"
+        ),
         m.Status(header=h, service="vitals", state="running", uptime_s=1.5, counters={"frames": 10}),
     ]
     seeds = {type(msg): msg for msg in out}
@@ -290,7 +320,9 @@ def run(per_decoder: int = 200, seed: int = 0) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """``python -m activevital.evaluation.fuzz_report [--per-decoder N] [--seed S]``: print the JSON report."""
-    parser = argparse.ArgumentParser(prog="activevital.evaluation.fuzz_report", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="activevital.evaluation.fuzz_report", description=__doc__.split("\n")[0]
+    )
     parser.add_argument("--per-decoder", type=int, default=1000, help="bad payloads per decoder")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)

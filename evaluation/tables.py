@@ -35,6 +35,7 @@ from activevital.common.messages import (
     RadarFrame,
     SimTruth,
     VitalsEstimate,
+    vec3,
 )
 from activevital.evaluation.protocol import evaluate
 from activevital.services.vitals import algorithms
@@ -122,7 +123,7 @@ def simulate(scenario: Scenario, paradigm: str, duration_s: float) -> Recording:
 
     if paradigm == "static":
         arm = scenario.arm
-        pose = Pose(tuple(arm.start_position_m), yaw_rad=math.radians(arm.start_yaw_deg))
+        pose = Pose(vec3(arm.start_position_m), yaw_rad=math.radians(arm.start_yaw_deg))
         for k in range(round(duration_s / config.frame_period_s)):
             emit_frame(k * period_ns, pose)
         return rec
@@ -141,7 +142,11 @@ def run_chain(rec: Recording, algorithm: str, window_s: float | None = None) -> 
     """The vitals pipeline over a recording, context messages interleaved by stamp as on the bus."""
     from activevital.services.vitals.pipeline import VitalsPipeline, VitalsSettings
 
-    settings = VitalsSettings(algorithm=algorithm, **({"window_s": window_s} if window_s else {}))
+    settings = (
+        VitalsSettings(algorithm=algorithm)
+        if window_s is None
+        else VitalsSettings(algorithm=algorithm, window_s=window_s)
+    )
     pipeline = VitalsPipeline(settings)
     pipeline.set_config(rec.config)
     context = sorted(

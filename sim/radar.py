@@ -321,7 +321,7 @@ class RadarSimulator:
         blocks = -(-count // _BLOCK)
         nrx = cfg.num_rx
         step = dphase_per_chirp.astype(np.float32)
-        weights = np.zeros((4 * nrx, blocks * _BLOCK), np.float32)
+        weights: np.ndarray = np.zeros((4 * nrx, blocks * _BLOCK), np.float32)
         weights[:nrx, :count] = w_re
         weights[nrx : 2 * nrx, :count] = w_im
         weights[2 * nrx : 3 * nrx, :count] = w_re * step

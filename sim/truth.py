@@ -8,7 +8,7 @@ that the exact event times survive any rate.
 
 from __future__ import annotations
 
-from activevital.common.messages import Header, SimTruth
+from activevital.common.messages import Header, SimTruth, vec3
 
 from .geometry import Pose
 from .scenario import Scenario
@@ -44,9 +44,9 @@ class TruthStream:
                     hr_bpm=truth.hr_bpm,
                     breath_peak_times_ns=[round(p * 1e9) for p in peaks],
                     beat_times_ns=[round(b * 1e9) for b in beats],
-                    chest_point_m=tuple(float(x) for x in truth.chest_point_m),
-                    chest_normal=tuple(float(x) for x in truth.chest_normal),
-                    radar_position_m=tuple(float(x) for x in radar_pose.position_m),
+                    chest_point_m=vec3(truth.chest_point_m),
+                    chest_normal=vec3(truth.chest_normal),
+                    radar_position_m=vec3(radar_pose.position_m),
                     range_m=truth.range_m,
                     incidence_deg=truth.incidence_deg,
                     off_axis_deg=truth.off_axis_deg,

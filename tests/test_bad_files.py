@@ -133,11 +133,22 @@ def build_cases(tmp: Path) -> dict[str, Case]:
     cfg_dir = tmp / "ti"
     cfg_dir.mkdir()
     (cfg_dir / "adc_data.bin").write_bytes(bytes(4096))
-    (cfg_dir / "radar.cfg").write_text(TI_CFG.replace("frameCfg 0 0 4 0 50 1 0", "frameCfg 0 0 four 0 50 1 0"))
+    (cfg_dir / "radar.cfg").write_text(
+        TI_CFG.replace("frameCfg 0 0 4 0 50 1 0", "frameCfg 0 0 four 0 50 1 0")
+    )
     out_ti = tmp / "ti.mcap"
     cases["ti_cfg_bad_line"] = Case(
-        ["import", "dca1000", str(cfg_dir / "adc_data.bin"), "--cfg", str(cfg_dir / "radar.cfg"),
-         "--device", "xwr68xx", "-o", str(out_ti)],
+        [
+            "import",
+            "dca1000",
+            str(cfg_dir / "adc_data.bin"),
+            "--cfg",
+            str(cfg_dir / "radar.cfg"),
+            "--device",
+            "xwr68xx",
+            "-o",
+            str(out_ti),
+        ],
         [re.escape(str(cfg_dir / "radar.cfg")) + ":7:", r"frameCfg", r"expected an integer", r"four"],
         absent=(out_ti, out_ti.with_name(out_ti.name + ".partial")),
     )
@@ -150,7 +161,9 @@ def build_cases(tmp: Path) -> dict[str, Case]:
     frame = codec.encode(
         RadarFrame(header=Header(stamp_ns=1), config_id="x", frame_index=0, adc=np.zeros((1, 1, 8), np.int16))
     )
-    _raw_recording(tmp / "unknown_schema.mcap", "activevital.Teleport", 1, [_renamed(frame, b"activevital.Teleport")])
+    _raw_recording(
+        tmp / "unknown_schema.mcap", "activevital.Teleport", 1, [_renamed(frame, b"activevital.Teleport")]
+    )
     _raw_recording(tmp / "old_version.mcap", "activevital.RadarFrame", 0, [_with_version(frame, 0)] * 3)
     recordings = {
         "truncated": [r"truncated\.mcap", r"(damaged|recover|no summary)"],
@@ -174,7 +187,9 @@ def build_cases(tmp: Path) -> dict[str, Case]:
         ),
         "bad_field": (
             lambda d: (d / "config.json").write_text(
-                json.dumps({"device_config": {"fmcw_single_shape": SHAPE | {"num_samples_per_chirp": "many"}}})
+                json.dumps(
+                    {"device_config": {"fmcw_single_shape": SHAPE | {"num_samples_per_chirp": "many"}}}
+                )
             ),
             [r"config\.json", r"num_samples_per_chirp"],
         ),

@@ -107,7 +107,9 @@ def test_unit_has_what_the_deployment_needs(name):
 
 def test_unit_parser_refuses_typos(tmp_path):
     bad = tmp_path / "bad.service"
-    bad.write_text("[Unit]\nDescription=x\n[Service]\nExecStart=/bin/true\nRestart=sometimes\nUsr=activevital\n")
+    bad.write_text(
+        "[Unit]\nDescription=x\n[Service]\nExecStart=/bin/true\nRestart=sometimes\nUsr=activevital\n"
+    )
     problems = check_unit(bad)
     assert "[Service] unknown key Usr" in problems
     assert any("Restart=" in p for p in problems)
@@ -138,6 +140,12 @@ def test_systemd_analyze_verify(tmp_path):
     entry.parent.mkdir(parents=True)
     entry.write_text("#!/bin/sh\n")
     entry.chmod(0o755)
+    # The analyzer resolves dependencies (sysinit.target, ...) and commands (/bin/sh) inside the root.
+    for system_units in ("/usr/lib/systemd/system", "/lib/systemd/system"):
+        if Path(system_units).is_dir() and not (root / system_units.lstrip("/")).exists():
+            shutil.copytree(system_units, root / system_units.lstrip("/"), symlinks=True)
+    (root / "bin").mkdir(exist_ok=True)
+    shutil.copy2("/bin/sh", root / "bin" / "sh")
     units = sorted(str(p) for p in (root / "etc/systemd/system").glob("activevital*"))
     out = subprocess.run(
         [analyzer, "verify", "--man=no", f"--root={root}", *units],
@@ -156,7 +164,9 @@ def test_install_into_a_destdir(tmp_path):
     subprocess.run(["bash", str(DEPLOY / "install.sh"), "--destdir", str(root), "--no-venv"], check=True)
     units = sorted(p.name for p in (root / "etc/systemd/system").iterdir())
     assert units == sorted([f"activevital-{u}.service" for u in UNITS] + ["activevital.target"])
-    assert (root / "etc/activevital/activevital.env").read_text() == (DEPLOY / "activevital.env.example").read_text()
+    assert (root / "etc/activevital/activevital.env").read_text() == (
+        DEPLOY / "activevital.env.example"
+    ).read_text()
     assert sorted(p.name for p in (root / "etc/activevital/zenoh").iterdir()) == [
         "robot-router.json5",
         "robot-service.json5",
@@ -170,7 +180,15 @@ def test_install_into_a_destdir(tmp_path):
 
     second = tmp_path / "second"
     subprocess.run(
-        ["bash", str(DEPLOY / "install.sh"), "--destdir", str(second), "--no-venv", "--role", "second-computer"],
+        [
+            "bash",
+            str(DEPLOY / "install.sh"),
+            "--destdir",
+            str(second),
+            "--no-venv",
+            "--role",
+            "second-computer",
+        ],
         check=True,
     )
     assert sorted(p.name for p in (second / "etc/systemd/system").iterdir()) == [
@@ -187,7 +205,9 @@ def test_compose_file_matches_the_compose_specification():
     yaml = pytest.importorskip("yaml")
     schema = json.loads((DEPLOY / "schema" / "compose-spec.json").read_text())
     compose = yaml.safe_load((DEPLOY / "compose.yaml").read_text())
-    jsonschema.validate(compose, schema)
+    # The schema names draft 2019-09 by a URI jsonschema does not know; say so explicitly.
+    validator = jsonschema.Draft201909Validator(schema)
+    validator.validate(compose)
     services = compose["services"]
     assert {"router", *SERVICES, "vision-second-computer"} == set(services)
     for name, service in services.items():
@@ -196,7 +216,7 @@ def test_compose_file_matches_the_compose_specification():
     # The schema is live: a misspelt key is refused.
     compose["services"]["router"]["restrat"] = "always"
     with pytest.raises(jsonschema.ValidationError):
-        jsonschema.validate(compose, schema)
+        validator.validate(compose)
 
 
 @pytest.mark.parametrize("name", ["robot-router", "robot-service", "second-computer"])
@@ -212,7 +232,9 @@ def test_zenoh_configuration_loads(name):
             if "put" in rule["messages"] and rule["flows"] == ["ingress"]:
                 puts[rule["id"]] = rule["key_exprs"]
         # Over TLS only the controller's rule admits arm/command, only the vitals rule vitals/**.
-        assert [r for r, keys in puts.items() if any("arm/command" in k for k in keys)] == ["controller-publishes"]
+        assert [r for r, keys in puts.items() if any("arm/command" in k for k in keys)] == [
+            "controller-publishes"
+        ]
         assert [r for r, keys in puts.items() if any("vitals/" in k for k in keys)] == ["vitals-publishes"]
         assert json.loads(config.get_json("transport/link/tls/enable_mtls")) is True
     if name == "second-computer":
@@ -246,8 +268,12 @@ def test_gen_certs_makes_certificates_the_ca_verifies(tmp_path):
         assert f"CN = {name}" in _openssl("x509", "-in", cert, "-noout", "-subject")
         assert oct((out / f"{name}-key.pem").stat().st_mode & 0o777) == "0o600"
     router = _openssl("x509", "-in", str(out / "router.pem"), "-noout", "-ext", "subjectAltName")
-    assert "IP Address:10.213.0.1" in router and "DNS:robot.local" in router and "IP Address:127.0.0.1" in router
-    assert "DNS:vision" in _openssl("x509", "-in", str(out / "vision.pem"), "-noout", "-ext", "subjectAltName")
+    assert (
+        "IP Address:10.213.0.1" in router and "DNS:robot.local" in router and "IP Address:127.0.0.1" in router
+    )
+    assert "DNS:vision" in _openssl(
+        "x509", "-in", str(out / "vision.pem"), "-noout", "-ext", "subjectAltName"
+    )
     # A second run keeps the CA, so identities can be added later.
     before = (out / "ca.pem").read_bytes()
     subprocess.run(["bash", str(REPO / "scripts" / "gen-certs.sh"), "-o", str(out), "controller"], check=True,
@@ -258,5 +284,7 @@ def test_gen_certs_makes_certificates_the_ca_verifies(tmp_path):
     other = tmp_path / "other"
     subprocess.run(["bash", str(REPO / "scripts" / "gen-certs.sh"), "-o", str(other), "vision"], check=True,
                    capture_output=True)  # fmt: skip
-    refused = subprocess.run(["openssl", "verify", "-CAfile", ca, str(other / "vision.pem")], capture_output=True)
+    refused = subprocess.run(
+        ["openssl", "verify", "-CAfile", ca, str(other / "vision.pem")], capture_output=True
+    )
     assert refused.returncode != 0

@@ -77,12 +77,16 @@ def test_one_defective_frame_invalidates_exactly_the_windows_holding_it(stream, 
     assert any(_holds(e, int(stamps[at])) for e in out) and any(not _holds(e, int(stamps[at])) for e in out)
 
 
-@pytest.mark.parametrize(("new_period", "name"), [(0.025, "twice as fast"), (0.075, "1.5x slower"), (0.1, "half rate")])
+@pytest.mark.parametrize(
+    ("new_period", "name"), [(0.025, "twice as fast"), (0.075, "1.5x slower"), (0.1, "half rate")]
+)
 def test_a_frame_rate_that_changes_mid_stream_makes_its_windows_invalid(stream, new_period, name) -> None:
     config, adc, stamps = stream
     switch = 500  # from 25 s the source runs at another rate, with the same RadarConfig
     new_stamps = stamps.copy()
-    new_stamps[switch:] = stamps[switch - 1] + np.round((np.arange(len(stamps) - switch) + 1) * new_period * 1e9)
+    new_stamps[switch:] = stamps[switch - 1] + np.round(
+        (np.arange(len(stamps) - switch) + 1) * new_period * 1e9
+    )
     pipeline, out = _run(config, frames_of(config, adc, new_stamps))
     assert pipeline.counters["time_jumps"] == 0
     changed = [e for e in out if e.window_end_ns >= new_stamps[switch]]
@@ -103,13 +107,13 @@ def test_duplicated_backwards_and_far_future_stamps_reset_are_counted_and_do_not
         return frame.model_copy(update={"header": Header(stamp_ns=stamp_ns, seq=frame.header.seq)})
 
     far = 2**63 - 1  # the largest stamp a message may carry
-    sequence = (
-        frames[:420]  # 21 s: one window at 20 s
-        + [frames[419]]  # a duplicate
-        + [restamped(frames[420], far)]  # one frame from the far future
-        + [restamped(frames[421], 0)]  # one stamped zero
-        + frames[422:]  # the clock carries on where it was
-    )
+    sequence = [
+        *frames[:420],  # 21 s: one window at 20 s
+        frames[419],  # a duplicate
+        restamped(frames[420], far),  # one frame from the far future
+        restamped(frames[421], 0),  # one stamped zero
+        *frames[422:],  # the clock carries on where it was
+    ]
     pipeline, out = _run(config, sequence)
     assert pipeline.counters["time_jumps"] == 4  # duplicate, far ahead, back to zero, back to 21.1 s
     jump_at = int(stamps[419])
@@ -122,7 +126,9 @@ def test_duplicated_backwards_and_far_future_stamps_reset_are_counted_and_do_not
     assert all(e.hr_valid and abs(e.hr_bpm - 72.0) < 2.0 for e in after)
 
 
-def test_vitals_service_marks_defective_windows_invalid_and_counts_jumps(router_endpoint: str, tmp_path: Path) -> None:
+def test_vitals_service_marks_defective_windows_invalid_and_counts_jumps(
+    router_endpoint: str, tmp_path: Path
+) -> None:
     robot = "faulty_radar"
     config, adc, stamps = make_config(), *synth_cube(make_config(), 28.0)
     adc = adc.copy()

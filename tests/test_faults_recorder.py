@@ -26,7 +26,9 @@ ROBOT = "killed_recorder"
 SPEED = 4.0
 
 
-def test_sigkilled_recording_reads_recovers_and_loses_at_most_a_chunk(router_endpoint: str, tmp_path: Path) -> None:
+def test_sigkilled_recording_reads_recovers_and_loses_at_most_a_chunk(
+    router_endpoint: str, tmp_path: Path
+) -> None:
     from mcap.exceptions import McapError
     from mcap.reader import NonSeekingReader
 
@@ -44,7 +46,17 @@ def test_sigkilled_recording_reads_recovers_and_loses_at_most_a_chunk(router_end
 
             wait_for(lambda: recorded() >= 0, 60.0, "the recorder to answer status")
             radar = start_cli(
-                ["radar-ingest", "--driver", "sim", "--scenario", "aligned", "--duration", "120", "--speed", str(SPEED)],
+                [
+                    "radar-ingest",
+                    "--driver",
+                    "sim",
+                    "--scenario",
+                    "aligned",
+                    "--duration",
+                    "120",
+                    "--speed",
+                    str(SPEED),
+                ],
                 env,
                 tmp_path / "radar.log",
             )
@@ -75,7 +87,9 @@ def test_sigkilled_recording_reads_recovers_and_loses_at_most_a_chunk(router_end
     recovered = tmp_path / "recovered.mcap"
     done = subprocess.run(
         [sys.executable, "-m", "activevital.cli", "recover", str(out), "-o", str(recovered)],
-        capture_output=True, text=True, timeout=60,
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout.strip().splitlines()[-1])
@@ -88,11 +102,15 @@ def test_sigkilled_recording_reads_recovers_and_loses_at_most_a_chunk(router_end
     lost_s = (killed_ns - report["last_log_time_ns"]) / 1e9
     # at most the open chunk (512 KiB, about 0.35 s of frames at 4x) plus the 1 s flush interval
     assert 0 <= lost_s < 2.5, lost_s
-    print(f"\nSIGKILL: {streamed} messages kept, {lost_s:.2f} s of wall time lost (torn tail: {torn or 'none'})")
+    print(
+        f"\nSIGKILL: {streamed} messages kept, {lost_s:.2f} s of wall time lost (torn tail: {torn or 'none'})"
+    )
 
     evaluated = subprocess.run(
         [sys.executable, "-m", "activevital.cli", "evaluate", str(recovered), "--json"],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert evaluated.returncode == 0, evaluated.stderr
     assert json.loads(evaluated.stdout.strip().splitlines()[-1])["windows"] >= 1

@@ -37,7 +37,12 @@ COMMANDS = {
 class _Seen:
     def __init__(self) -> None:
         self.lock = threading.Lock()
-        self.items: dict[type, list] = {m.ControllerStatus: [], m.ArmCommand: [], m.ChestAnchor: [], m.VitalsEstimate: []}
+        self.items: dict[type, list] = {
+            m.ControllerStatus: [],
+            m.ArmCommand: [],
+            m.ChestAnchor: [],
+            m.VitalsEstimate: [],
+        }
 
     def callback(self, cls):
         def on(sample) -> None:
@@ -55,7 +60,9 @@ class _Seen:
             return list(self.items[cls])
 
 
-def test_killed_services_rejoin_and_the_arm_never_moves_on_stale_anchors(router_endpoint: str, tmp_path: Path) -> None:
+def test_killed_services_rejoin_and_the_arm_never_moves_on_stale_anchors(
+    router_endpoint: str, tmp_path: Path
+) -> None:
     env = cli_env(router_endpoint, ROBOT)
     logs = tmp_path
     procs = {name: start_cli(args, env, logs / f"{name}.log") for name, args in COMMANDS.items()}
@@ -86,13 +93,25 @@ def test_killed_services_rejoin_and_the_arm_never_moves_on_stale_anchors(router_
             ]
             wait_for(lambda: set(COMMANDS) <= alive(), 90.0, "every service alive", interval_s=0.3)
             procs["radar_ingest"] = start_cli(
-                ["radar-ingest", "--driver", "sim", "--scenario", "aligned", "--duration", "400", "--speed", str(SPEED)],
+                [
+                    "radar-ingest",
+                    "--driver",
+                    "sim",
+                    "--scenario",
+                    "aligned",
+                    "--duration",
+                    "400",
+                    "--speed",
+                    str(SPEED),
+                ],
                 env,
                 logs / "radar_ingest.log",
             )
 
             def aligned_after(stamp_ns: int) -> bool:
-                return any(st.aligned and st.header.stamp_ns > stamp_ns for st in seen.get(m.ControllerStatus))
+                return any(
+                    st.aligned and st.header.stamp_ns > stamp_ns for st in seen.get(m.ControllerStatus)
+                )
 
             wait_for(lambda: aligned_after(0), 90.0, "the controller to align", interval_s=0.2)
 
@@ -120,7 +139,11 @@ def test_killed_services_rejoin_and_the_arm_never_moves_on_stale_anchors(router_
             wait_for(lambda: aligned_after(back), 90.0, "alignment to resume", interval_s=0.2)
             for c in seen.get(m.ArmCommand):  # over the whole run: a moving command has a fresh anchor
                 if not c.stop:
-                    fresh = [a.header.stamp_ns for a in seen.get(m.ChestAnchor) if a.valid and a.header.stamp_ns <= c.header.stamp_ns]
+                    fresh = [
+                        a.header.stamp_ns
+                        for a in seen.get(m.ChestAnchor)
+                        if a.valid and a.header.stamp_ns <= c.header.stamp_ns
+                    ]
                     assert fresh and c.header.stamp_ns - max(fresh) <= MAX_AGE_NS, c
 
             # ---- vitals and then the controller, each killed and restarted
@@ -135,7 +158,7 @@ def test_killed_services_rejoin_and_the_arm_never_moves_on_stale_anchors(router_
             assert all(p.poll() is None for p in procs.values())
             for sub in subs:
                 sub.undeclare()
-        for name, proc in procs.items():
+        for proc in procs.values():
             stop_process(proc, timeout_s=5.0)
     finally:
         for proc in procs.values():

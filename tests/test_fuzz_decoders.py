@@ -43,7 +43,9 @@ json_values = st.recursive(
     | st.integers(min_value=-(2**80), max_value=2**80)
     | st.floats(allow_nan=True, allow_infinity=True)
     | st.text(max_size=20),
-    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4),
+    lambda children: (
+        st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4)
+    ),
     max_leaves=8,
 )
 
@@ -132,7 +134,9 @@ def test_absurd_stamps(cls, stamp) -> None:
 
 
 ARRAY_CLASSES = [c for c in CLASSES if m.array_fields(c)]
-array_dtypes = st.sampled_from([np.int16, np.uint16, np.uint8, np.float32, np.float64, np.int64, np.complex64])
+array_dtypes = st.sampled_from(
+    [np.int16, np.uint16, np.uint8, np.float32, np.float64, np.int64, np.complex64]
+)
 
 
 @pytest.mark.parametrize("cls", ARRAY_CLASSES, ids=lambda c: c.__name__)
@@ -142,7 +146,9 @@ def test_arrays_of_any_dtype_shape_and_values(cls, data) -> None:
     meta, arrays = split(SEEDS[cls])
     i = data.draw(st.integers(0, len(arrays) - 1))
     arrays[i] = data.draw(
-        hnp.arrays(array_dtypes, hnp.array_shapes(min_dims=0, max_dims=4, max_side=6), elements={"allow_nan": True})
+        hnp.arrays(
+            array_dtypes, hnp.array_shapes(min_dims=0, max_dims=4, max_side=6), elements={"allow_nan": True}
+        )
         if data.draw(st.booleans())
         else st.just(arrays[i])
     )
@@ -153,8 +159,11 @@ def test_arrays_of_any_dtype_shape_and_values(cls, data) -> None:
     check(cls, raw_encode(cls.schema_name, cls.schema_version, meta, arrays, stated_shapes=stated))
 
 
-@pytest.mark.parametrize("cls", [c for c in ARRAY_CLASSES if any(
-    a.dtype.kind == "f" for a in split(SEEDS[c])[1])], ids=lambda c: c.__name__)
+@pytest.mark.parametrize(
+    "cls",
+    [c for c in ARRAY_CLASSES if any(a.dtype.kind == "f" for a in split(SEEDS[c])[1])],
+    ids=lambda c: c.__name__,
+)
 @fuzz
 @given(data=st.data(), bad=st.sampled_from([np.nan, np.inf, -np.inf]))
 def test_nan_or_inf_in_float_arrays_is_refused(cls, data, bad: float) -> None:

@@ -50,7 +50,10 @@ SERVICES: dict[str, tuple[list[str], list[str]]] = {
     "vitals": (["vitals"], ["radar/config", "radar/frames", "vision/chest", "controller/status"]),
     "controller": (["controller"], ["camera/info", "vision/chest", "arm/state"]),
     "arm": (["arm", "--driver", "sim"], ["arm/command", "arm/estop"]),
-    "vision": (["vision", "--keypoints", "sim"], ["camera/info", "camera/color", "camera/depth", "arm/state"]),
+    "vision": (
+        ["vision", "--keypoints", "sim"],
+        ["camera/info", "camera/color", "camera/depth", "arm/state"],
+    ),
     "recorder": (["record", "-o", "{tmp}/fuzz.mcap"], list(STREAM_TYPES)),
 }
 
@@ -90,7 +93,9 @@ class _Inbox:
             return list(self.items)
 
 
-def test_services_survive_fuzzing_count_every_rejection_and_then_work(router_endpoint: str, tmp_path: Path) -> None:
+def test_services_survive_fuzzing_count_every_rejection_and_then_work(
+    router_endpoint: str, tmp_path: Path
+) -> None:
     import zenoh
 
     from activevital.services.vision.imaging import encode_color, encode_depth
@@ -142,7 +147,15 @@ def test_services_survive_fuzzing_count_every_rejection_and_then_work(router_end
                 for _, payload in bad_payloads(cls, PER_STREAM, seed=len(stream)):
                     pubs[stream].put(payload)
             # ---- queryables: junk parameters and payloads
-            query_junk = ["seconds=abc", "seconds=-1", "seconds=nan", "seconds=inf", "seconds=1e400", "x=1;;", "\x00"]
+            query_junk = [
+                "seconds=abc",
+                "seconds=-1",
+                "seconds=nan",
+                "seconds=inf",
+                "seconds=1e400",
+                "x=1;;",
+                "\x00",
+            ]
             queries = 0
             for selector in ("vitals/latest", "vitals/history"):
                 for params in query_junk:
@@ -161,7 +174,9 @@ def test_services_survive_fuzzing_count_every_rejection_and_then_work(router_end
             def all_counted() -> bool:
                 for name, (_, streams) in SERVICES.items():
                     st = _status(s, name)
-                    if st is None or any(st.counters.get(f"rejected:{x}", 0) < expected(name, x) for x in streams):
+                    if st is None or any(
+                        st.counters.get(f"rejected:{x}", 0) < expected(name, x) for x in streams
+                    ):
                         return False
                 return True
 
@@ -187,8 +202,14 @@ def test_services_survive_fuzzing_count_every_rejection_and_then_work(router_end
             anchor_stamp = 5_000_000_000
             anchor = m.ChestAnchor(
                 header=m.Header(stamp_ns=anchor_stamp, frame_id="camera_optical"),
-                valid=True, u_px=320.0, v_px=240.0, depth_m=0.8, point_m=(0.0, 0.0, 0.8),
-                normal=(0.0, 0.0, -1.0), image_width=640, image_height=480,
+                valid=True,
+                u_px=320.0,
+                v_px=240.0,
+                depth_m=0.8,
+                point_m=(0.0, 0.0, 0.8),
+                normal=(0.0, 0.0, -1.0),
+                image_width=640,
+                image_height=480,
             )
             pubs["vision/chest"].put(codec.encode(anchor))
             camera = CameraSimulator(scenario)
@@ -199,9 +220,13 @@ def test_services_survive_fuzzing_count_every_rejection_and_then_work(router_end
             image_header = m.Header(stamp_ns=int(now_s * 1e9), frame_id="camera_optical")
             h, w = render.color_bgr.shape[:2]
             enc, data = encode_color(render.color_bgr, 90)
-            pubs["camera/color"].put(codec.encode(m.Image(header=image_header, encoding=enc, width=w, height=h, data=data)))
+            pubs["camera/color"].put(
+                codec.encode(m.Image(header=image_header, encoding=enc, width=w, height=h, data=data))
+            )
             enc, data = encode_depth(render.depth, "png")
-            pubs["camera/depth"].put(codec.encode(m.Image(header=image_header, encoding=enc, width=w, height=h, data=data)))
+            pubs["camera/depth"].put(
+                codec.encode(m.Image(header=image_header, encoding=enc, width=w, height=h, data=data))
+            )
 
             def command_followed() -> bool:
                 command = m.ArmCommand(
@@ -212,9 +237,19 @@ def test_services_survive_fuzzing_count_every_rejection_and_then_work(router_end
                 return any(st.last_command_seq == 4242 for st in states.snapshot())
 
             wait_for(command_followed, 20.0, "the arm to follow a valid command", interval_s=0.3)
-            wait_for(lambda: any(e.hr_valid and e.br_valid for e in estimates.snapshot()), 60.0, "a valid estimate")
-            wait_for(lambda: any(x.header.stamp_ns == anchor_stamp for x in statuses.snapshot()), 20.0, "controller/status")
-            wait_for(lambda: any(a.header.stamp_ns == image_header.stamp_ns for a in anchors.snapshot()), 30.0, "a chest anchor")
+            wait_for(
+                lambda: any(e.hr_valid and e.br_valid for e in estimates.snapshot()), 60.0, "a valid estimate"
+            )
+            wait_for(
+                lambda: any(x.header.stamp_ns == anchor_stamp for x in statuses.snapshot()),
+                20.0,
+                "controller/status",
+            )
+            wait_for(
+                lambda: any(a.header.stamp_ns == image_header.stamp_ns for a in anchors.snapshot()),
+                30.0,
+                "a chest anchor",
+            )
             good = next(e for e in estimates.snapshot() if e.hr_valid)
             assert abs(good.hr_bpm - 72.0) < 2.0 and abs(good.br_bpm - 15.0) < 1.0
             for name in SERVICES:
@@ -222,8 +257,10 @@ def test_services_survive_fuzzing_count_every_rejection_and_then_work(router_end
             for inbox in (estimates, statuses, states, anchors):
                 inbox.sub.undeclare()
             queryable.undeclare()
-            print(f"\nfuzzed {PER_STREAM} bad payloads on each of {len(STREAM_TYPES)} streams into "
-                  f"{len(SERVICES)} live services, {queries} junk queries")
+            print(
+                f"\nfuzzed {PER_STREAM} bad payloads on each of {len(STREAM_TYPES)} streams into "
+                f"{len(SERVICES)} live services, {queries} junk queries"
+            )
         for name, proc in procs.items():
             stop_process(proc, timeout_s=5.0)
             log = (tmp_path / f"{name}.log").read_text()

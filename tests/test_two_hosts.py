@@ -76,10 +76,9 @@ class Deployment:
     robot_ns: str
     second_ns: str
     robot_veth: str
-    robot_ip: str
     work: Path
-    certs: Path
     robot_env: dict[str, str]
+    router_env: dict[str, str]
     vision_env: dict[str, str]
     viewer_config: Path
     record: Path
@@ -87,7 +86,6 @@ class Deployment:
     router_down: list[tuple[int, int]] = field(default_factory=list)
     link_down: list[tuple[int, int]] = field(default_factory=list)
     vision_recovered: list[tuple[int, int]] = field(default_factory=list)
-    attack_window: tuple[int, int] | None = None
 
     def start(self, name: str, ns: str, env: dict[str, str], *args: str) -> subprocess.Popen:
         log = open(self.work / f"{name}.log", "ab")  # noqa: SIM115 - handed to the child
@@ -153,7 +151,7 @@ ROBOT_SERVICES = ["recorder", "vitals", "controller", "arm", "camera"]
 ALL_SERVICES = {"router", "recorder", "vitals", "controller", "arm", "camera", "vision", "radar_ingest"}
 
 
-def _configs(work: Path, certs: Path, robot_ip: str) -> tuple[Path, Path, Path, Path]:
+def _configs(work: Path, certs: Path) -> tuple[Path, Path, Path, Path]:
     """The deploy/zenoh files with their certificate paths pointing at the test's certificates."""
     out = []
     for name in ("robot-router", "robot-service", "second-computer"):
@@ -162,7 +160,9 @@ def _configs(work: Path, certs: Path, robot_ip: str) -> tuple[Path, Path, Path, 
         path.write_text(text.replace("/etc/activevital/certs", str(certs)))
         out.append(path)
     viewer = work / "viewer.json5"
-    viewer.write_text(out[2].read_text().replace("vision.pem", "viewer.pem").replace("vision-key.pem", "viewer-key.pem"))
+    viewer.write_text(
+        out[2].read_text().replace("vision.pem", "viewer.pem").replace("vision-key.pem", "viewer-key.pem")
+    )
     out.append(viewer)
     return out[0], out[1], out[2], out[3]
 
@@ -177,7 +177,16 @@ def deployment(tmp_path_factory):
     robot_ip, second_ip = f"10.213.{subnet}.1", f"10.213.{subnet}.2"
     certs = work / "certs"
     subprocess.run(
-        ["bash", str(REPO / "scripts" / "gen-certs.sh"), "-o", str(certs), "-a", robot_ip, "vision", "viewer"],
+        [
+            "bash",
+            str(REPO / "scripts" / "gen-certs.sh"),
+            "-o",
+            str(certs),
+            "-a",
+            robot_ip,
+            "vision",
+            "viewer",
+        ],
         check=True,
         capture_output=True,
     )
@@ -186,7 +195,7 @@ def deployment(tmp_path_factory):
         check=True,
         capture_output=True,
     )
-    router_cfg, service_cfg, second_cfg, viewer_cfg = _configs(work, certs, robot_ip)
+    router_cfg, service_cfg, second_cfg, viewer_cfg = _configs(work, certs)
     base = {k: v for k, v in os.environ.items() if not k.startswith("ACTIVEVITAL_")}
     base.update(
         {
@@ -213,10 +222,16 @@ def deployment(tmp_path_factory):
         "ACTIVEVITAL_ZENOH_CONFIG": str(second_cfg),
     }
     d = Deployment(
-        robot_ns, second_ns, robot_veth, robot_ip, work, certs, robot_env, vision_env, viewer_cfg,
-        work / "run.mcap",
+        robot_ns=robot_ns,
+        second_ns=second_ns,
+        robot_veth=robot_veth,
+        work=work,
+        robot_env=robot_env,
+        router_env=router_env,
+        vision_env=vision_env,
+        viewer_config=viewer_cfg,
+        record=work / "run.mcap",
     )
-    d.router_env = router_env  # type: ignore[attr-defined]
     try:
         _ip("netns", "add", robot_ns)
         _ip("netns", "add", second_ns)
@@ -349,14 +364,12 @@ def test_a_client_without_the_right_certificate_cannot_join(deployment, mode):
 def test_a_client_allowed_to_join_cannot_move_the_arm(deployment):
     d = deployment
     viewer_env = {**d.vision_env, "ACTIVEVITAL_ZENOH_CONFIG": str(d.viewer_config)}
-    started = time.time_ns()
     # The viewer identity (read only) and the vision identity (allowed to publish anchors) both join
     # and put fresh commands on arm/command; the router drops them. The same commands from the robot's
     # loopback are the control: they do reach the arm, which acknowledges their seq in arm/state.
     assert _attack(d, d.second_ns, viewer_env, "viewer") == {"joined": True, "routers": 1, "clock": True}
     assert _attack(d, d.second_ns, d.vision_env, "vision") == {"joined": True, "routers": 1, "clock": True}
     assert _attack(d, d.robot_ns, d.robot_env, "local", ATTACK_SEQ + 1)["joined"] is True
-    d.attack_window = (started, time.time_ns())
     d.assert_running()
 
 
@@ -365,12 +378,17 @@ def test_router_restart_every_service_recovers(deployment):
     before = _latest_vitals(d)
     down = time.time_ns()
     assert d.stop("router") in (0, -signal.SIGTERM)
-    d.start("router", d.robot_ns, d.router_env, "router")  # type: ignore[attr-defined]
-    wait_until("every service back after the router restart", lambda: ALL_SERVICES <= d.alive(), 60, 1.0)
+    d.start("router", d.robot_ns, d.router_env, "router")
+    wait_until("every service back after the router restart", lambda: d.alive() >= ALL_SERVICES, 60, 1.0)
     d.router_down.append((down, time.time_ns()))
     after = wait_until(
         "a new estimate after the restart",
-        lambda: (v := _latest_vitals(d)) is not None and before is not None and v["stamp_s"] > before["stamp_s"] and v,
+        lambda: (
+            (v := _latest_vitals(d)) is not None
+            and before is not None
+            and v["stamp_s"] > before["stamp_s"]
+            and v
+        ),
         60,
         1.0,
     )

@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from activevital.common.bus import BusSettings
 from activevital.common.keys import Stream
-from activevital.common.messages import Header, Message, RadarConfig, RadarFrame, SimTruth
+from activevital.common.messages import Header, Message, RadarConfig, RadarFrame, SimTruth, vec3
 from activevital.common.service import ServiceContext, run_service
 
 log = logging.getLogger(__name__)
@@ -102,7 +102,7 @@ def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
 
     start = scenario.arm.start_position_m
     pose = Pose(
-        tuple(start),
+        vec3(start),
         yaw_rad=_deg(scenario.arm.start_yaw_deg),
         pitch_rad=_deg(getattr(scenario.arm, "start_pitch_deg", 0.0)),
     )
@@ -119,7 +119,7 @@ def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
         # The radar sees the arm where it last reported itself: the closed loop runs live, as on a robot.
         for _, _, message in ctx.poll(0.0):
             state: ArmState = message  # type: ignore[assignment]
-            pose = Pose(tuple(state.position_m), yaw_rad=state.yaw_rad, pitch_rad=state.pitch_rad)
+            pose = Pose(vec3(state.position_m), yaw_rad=state.yaw_rad, pitch_rad=state.pitch_rad)
         adc = radar.frame(frame_index, t, pose)
         stamp = int(round(t * 1e9))
         pub.frames.put(
@@ -215,7 +215,7 @@ def _run_file(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
 
     if settings.path is None:
         raise ConfigError("radar-ingest --driver file needs --path (a DCA1000 .bin or an Infineon folder)")
-    kind = "dca1000" if settings.path.suffix == ".bin" else "infineon"
+    kind: Literal["dca1000", "infineon"] = "dca1000" if settings.path.suffix == ".bin" else "infineon"
     config, frames = import_source(
         kind, settings.path, cfg_path=settings.cfg, device=settings.device, radar_id=settings.radar_id
     )

@@ -38,7 +38,6 @@ from activevital.common.messages import (
 from activevital.common.recording import DEFAULT_CHUNK_BYTES, RecordingWriter
 from activevital.common.service import ServiceContext, run_service
 
-
 # The architecture's key table: a sample of another type on one of these streams is rejected, so that
 # one misdirected message cannot claim the channel and get every later valid sample refused.
 STREAM_TYPES: dict[str, type[Message]] = {

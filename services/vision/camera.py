@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from activevital.common.bus import BusSettings
 from activevital.common.keys import Stream
-from activevital.common.messages import ArmState, CameraInfo, Header, Image
+from activevital.common.messages import ArmState, CameraInfo, Header, Image, vec3
 from activevital.common.service import ServiceContext, run_service
 from activevital.services.vision.imaging import CameraCapture as Capture
 from activevital.services.vision.imaging import DropOldestQueue, encode_color, encode_depth
@@ -84,12 +84,12 @@ def main(settings: CameraSettings) -> int:
                 )
                 published_info = info
             header = Header(stamp_ns=item.stamp_ns, frame_id="camera_optical", seq=seq)
-            encoding, data = encode_color(item.color_bgr, settings.jpeg_quality)
+            color_encoding, data = encode_color(item.color_bgr, settings.jpeg_quality)
             h, w = item.color_bgr.shape[:2]
-            color_pub.put(Image(header=header, encoding=encoding, width=w, height=h, data=data))
+            color_pub.put(Image(header=header, encoding=color_encoding, width=w, height=h, data=data))
             if item.depth_u16 is not None:
-                encoding, data = encode_depth(item.depth_u16, settings.depth_codec)
-                depth_pub.put(Image(header=header, encoding=encoding, width=w, height=h, data=data))
+                depth_encoding, data = encode_depth(item.depth_u16, settings.depth_codec)
+                depth_pub.put(Image(header=header, encoding=depth_encoding, width=w, height=h, data=data))
             seq += 1
             ctx.count("published")
             ctx.counters["dropped"] = frames.dropped
@@ -139,7 +139,7 @@ def _capture_sim(
     camera = CameraSimulator(scenario)
     info_box.append(camera.camera_info())
     start = scenario.arm.start_position_m
-    pose = Pose(tuple(start), yaw_rad=np.radians(scenario.arm.start_yaw_deg))
+    pose = Pose(vec3(start), yaw_rad=np.radians(scenario.arm.start_yaw_deg))
     period = 1.0 / settings.fps
     k = max(0, int(np.ceil(sensor_time_s(clock) / period)))
     while not ctx.stop.is_set() and k * period <= clock.duration_s:
@@ -155,7 +155,7 @@ def _capture_sim(
             ctx.count("frames_skipped", behind)
         if arm_states:
             s = arm_states[-1]
-            pose = Pose(tuple(s.position_m), yaw_rad=s.yaw_rad, pitch_rad=s.pitch_rad)
+            pose = Pose(vec3(s.position_m), yaw_rad=s.yaw_rad, pitch_rad=s.pitch_rad)
         frame = camera.render(t, pose)
         frames.put(Capture(int(round(t * 1e9)), frame.color_bgr, frame.depth))
         k += 1
@@ -164,6 +164,7 @@ def _capture_sim(
 def _capture_device(
     ctx: ServiceContext, settings: CameraSettings, frames: DropOldestQueue, info_box: list
 ) -> None:
+    device: Any
     if settings.driver == "realsense":
         from activevital.services.vision.cameras.realsense import RealSenseCamera
 
@@ -205,7 +206,8 @@ def _capture_replay(
     if settings.recording is None:
         raise ConfigError("camera --driver replay needs --recording FILE.mcap")
     pending: dict[int, np.ndarray] = {}
-    wall0 = log0 = None
+    wall0: float | None = None
+    log0 = 0
     for recorded in read_recording(
         settings.recording, ["**/camera/info", "**/camera/color", "**/camera/depth"]
     ):

@@ -52,7 +52,7 @@ def _check_depth(depth: np.ndarray) -> None:
         raise ValueError(f"expected a uint16 depth image of shape (H, W), got {shape}")
 
 
-def encode_color(bgr: np.ndarray, quality: int = 85) -> tuple[str, np.ndarray]:
+def encode_color(bgr: np.ndarray, quality: int = 85) -> tuple[Literal["jpeg"], np.ndarray]:
     """JPEG-encode a BGR image.
 
     Parameters
@@ -76,7 +76,9 @@ def encode_color(bgr: np.ndarray, quality: int = 85) -> tuple[str, np.ndarray]:
     return "jpeg", buffer.reshape(-1)
 
 
-def encode_depth(depth_u16: np.ndarray, codec: Literal["png", "zstd16"] = "png") -> tuple[str, np.ndarray]:
+def encode_depth(
+    depth_u16: np.ndarray, codec: Literal["png", "zstd16"] = "png"
+) -> tuple[Literal["png", "zstd16"], np.ndarray]:
     """Losslessly encode a 16-bit depth image.
 
     Parameters

@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from activevital.common.bus import BusSettings
 from activevital.common.errors import ActiveVitalError
 from activevital.common.keys import Stream
-from activevital.common.messages import ArmState, CameraInfo, ChestAnchor, Header, Image, Keypoints2D
+from activevital.common.messages import ArmState, CameraInfo, ChestAnchor, Header, Image, Keypoints2D, vec3
 from activevital.common.service import ServiceContext, run_service
 from activevital.services.vision.chest import chest_anchor
 from activevital.services.vision.imaging import decode_image
@@ -166,7 +166,7 @@ class _SimSource:
         scenario = Scenario.model_validate_json(clock.scenario_json)
         self.camera = CameraSimulator(scenario)
         self.poses: list[tuple[int, object]] = [
-            (0, Pose(tuple(scenario.arm.start_position_m), yaw_rad=np.radians(scenario.arm.start_yaw_deg)))
+            (0, Pose(vec3(scenario.arm.start_position_m), yaw_rad=np.radians(scenario.arm.start_yaw_deg)))
         ]
         self._pose_cls = Pose
 
@@ -174,7 +174,7 @@ class _SimSource:
         self.poses.append(
             (
                 state.header.stamp_ns,
-                self._pose_cls(tuple(state.position_m), yaw_rad=state.yaw_rad, pitch_rad=state.pitch_rad),
+                self._pose_cls(state.position_m, yaw_rad=state.yaw_rad, pitch_rad=state.pitch_rad),
             )
         )
         del self.poses[:-200]

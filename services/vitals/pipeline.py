@@ -514,7 +514,11 @@ class VitalsPipeline:
                 phase, fs, self._wavelength, bin_signal=chest, neighbour_signals=neighbours
             )
             flags += [flag for flag in result.flags if flag not in flags]
-        trusted = not defects and "frame_rate" not in flags and not ((body or arm or "motion" in flags) and s.invalidate_on_motion)
+        trusted = (
+            not defects
+            and "frame_rate" not in flags
+            and not ((body or arm or "motion" in flags) and s.invalidate_on_motion)
+        )
         hr = br = hr_quality = br_quality = None
         peak_ns: list[int] = []
         breath_mm = heart_mm = np.zeros(count, dtype=np.float32)

@@ -124,11 +124,11 @@ def main(settings: VitalsServiceSettings) -> int:
                     frame: RadarFrame = message  # type: ignore[assignment]
                     chain = stream_for(robot, frame.radar_id)
                     if not chain.configured:
-                        config = configs.get((robot, frame.radar_id))
-                        if config is None:
+                        known = configs.get((robot, frame.radar_id))
+                        if known is None:
                             ctx.count("frames_before_config")
                             continue
-                        chain.pipeline.set_config(config)
+                        chain.pipeline.set_config(known)
                         chain.configured = True
                     received = time.perf_counter()
                     try:
@@ -150,10 +150,10 @@ def main(settings: VitalsServiceSettings) -> int:
                     ):
                         history.popleft()
                 elif tag == Stream.RADAR_CONFIG.value:
-                    config: RadarConfig = message  # type: ignore[no-redef]
-                    configs[(robot, config.radar_id)] = config
-                    chain = stream_for(robot, config.radar_id)
-                    chain.pipeline.set_config(config)
+                    announced: RadarConfig = message  # type: ignore[assignment]
+                    configs[(robot, announced.radar_id)] = announced
+                    chain = stream_for(robot, announced.radar_id)
+                    chain.pipeline.set_config(announced)
                     chain.configured = True
                 elif tag == Stream.VISION_CHEST.value:
                     for (r, _), chain in streams.items():

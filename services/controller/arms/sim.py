@@ -11,7 +11,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from activevital.common.bus import BusSettings
 from activevital.common.keys import Stream
-from activevital.common.messages import ArmCommand, ArmState, EStop, Header
+from activevital.common.messages import ArmCommand, ArmState, EStop, Header, vec3
 from activevital.common.service import ServiceContext, run_service
 from activevital.common.simclock import sensor_time_s, wait_for_clock, wall_time_ns
 from activevital.services.controller.safety import CommandGate, EStopLatch
@@ -77,7 +77,7 @@ def main(settings: ArmSettings) -> int:
             states.put(
                 ArmState(
                     header=Header(stamp_ns=now_ns, frame_id="base", seq=k),
-                    position_m=tuple(float(x) for x in pose.position_m),
+                    position_m=vec3(pose.position_m),
                     yaw_rad=float(pose.yaw_rad),
                     pitch_rad=float(pose.pitch_rad),
                     speed_m_s=float(arm.speed_m_s),

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..dsp.hampel import hampel
+from ..dsp.harmonics import breath_phase, subtract_breath_harmonics
 from ..dsp.phase import circle_fit_center, phase_difference, unwrapped_phase
 from ..dsp.spectrum import (
     band_limited_waveform,
@@ -65,6 +66,37 @@ def choose_heart_peak(
     return top
 
 
+def harmonic_sum(
+    freqs: np.ndarray,
+    spectrum: np.ndarray,
+    band_hz: tuple[float, float],
+    harmonics: int,
+    *,
+    fundamental: np.ndarray | None = None,
+) -> np.ndarray:
+    """Harmonic-sum score of candidate heart lines: ``sum_h S(h f) / floor_h`` [A].
+
+    Each harmonic h is read from ``spectrum`` at ``h f`` and divided by the median of ``spectrum`` over
+    its own band ``h * band_hz`` (the first difference raises the noise floor with frequency, so raw
+    magnitudes would let the highest harmonic dominate). Harmonics above the grid are skipped. The
+    result is non-zero only inside ``band_hz``; ``fundamental`` replaces the first term (e.g. the
+    band-passed spectrum).
+    """
+    low, high = band_hz
+    band = (freqs >= low) & (freqs <= high)
+    score = np.zeros_like(spectrum)
+    for h in range(1, harmonics + 1):
+        if h * high > freqs[-1]:
+            break
+        source = fundamental if h == 1 and fundamental is not None else spectrum
+        inside = (freqs >= h * low) & (freqs <= h * high)
+        floor = float(np.median(source[inside]))
+        if not floor > 0:
+            continue
+        score[band] += np.interp(h * freqs[band], freqs, source) / floor
+    return score
+
+
 @dataclass(frozen=True)
 class ActiveVital:
     """The paper's chain [P] with the note's parameters and our refinements [A].
@@ -87,6 +119,10 @@ class ActiveVital:
 
     params: ChainParams = field(default_factory=ChainParams)
     name: str = "activevital"
+    breath_harmonics: int = 12
+    """[-] respiration harmonics removed breath-synchronously before the heart search; 0: none [A]"""
+    heart_harmonics: int = 1
+    """[-] heart harmonics summed (each over its own band's floor) in the heart-line score [A]"""
 
     def estimate(
         self,
@@ -115,11 +151,25 @@ class ActiveVital:
         br, br_quality, peaks, breath_mm, breath_hz = breath_branch(toward_m, fs_hz, p)
 
         heart_band = band_within_nyquist(p.heart_band_hz, fs_hz)
-        freqs, spectrum = magnitude_spectrum(refined, fs_hz, p.nfft)
+        cardiac = refined
+        if self.breath_harmonics and breath_hz is not None:
+            orders = min(self.breath_harmonics, int((heart_band[1] + 0.3) / breath_hz))
+            if orders >= 1:
+                psi = breath_phase(toward_m, fs_hz, breath_hz)
+                cardiac = subtract_breath_harmonics(refined, psi, orders)
+        freqs, spectrum = magnitude_spectrum(cardiac, fs_hz, p.nfft)
         response = fir_band_response(
             fs_hz, *heart_band, scaled_taps(p.heart_fir_taps, fs_hz), freqs.size * 2 - 2
         )
         heart_spectrum = gaussian_smooth(response * spectrum, freqs[1] - freqs[0], p.gaussian_sigma_hz)
+        if self.heart_harmonics > 1:
+            heart_spectrum = harmonic_sum(
+                freqs,
+                gaussian_smooth(spectrum, freqs[1] - freqs[0], p.gaussian_sigma_hz),
+                heart_band,
+                self.heart_harmonics,
+                fundamental=heart_spectrum,
+            )
         peak = choose_heart_peak(
             freqs,
             heart_spectrum,
