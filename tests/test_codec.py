@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import struct
 
 import numpy as np
@@ -64,7 +65,7 @@ def test_non_contiguous_and_big_endian_arrays_encode_as_their_values() -> None:
 def test_wrong_schema_is_refused_with_names() -> None:
     payload = codec.encode(m.EStop(header=header(), engaged=False))
     with pytest.raises(
-        SchemaMismatchError, match="expected activevital.RadarFrame v1, got activevital.EStop v1"
+        SchemaMismatchError, match=r"expected activevital\.RadarFrame v1, got activevital\.EStop v1"
     ):
         codec.decode(payload, m.RadarFrame)
 
@@ -121,7 +122,5 @@ def test_truncated_payloads_raise_decode_error_at_every_length() -> None:
 @given(st.binary(max_size=512))
 def test_random_bytes_only_ever_raise_decode_error(data: bytes) -> None:
     for prefix in (b"", codec.MAGIC, codec.encode(m.EStop(header=header(), engaged=True))[:20]):
-        try:
+        with contextlib.suppress(DecodeError):
             codec.decode(prefix + data)
-        except DecodeError:
-            pass

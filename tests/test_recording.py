@@ -42,7 +42,7 @@ STREAM_OF = {
 def _write_all(path: Path, copies: int = 3) -> list[tuple[str, m.Message]]:
     written = []
     with RecordingWriter(path, chunk_bytes=8192) as writer:
-        for i in range(copies):
+        for _i in range(copies):
             for message in sample_messages():
                 k = key("r1", STREAM_OF[type(message)])
                 writer.write_message(k, message, log_time_ns=1_000 + 10 * len(written))
@@ -99,7 +99,7 @@ def test_a_second_type_on_one_key_is_refused_and_junk_is_not_recorded(tmp_path: 
         writer.write_message(
             "activevital/r1/arm/estop", m.EStop(header=m.Header(stamp_ns=1), engaged=True), 1
         )
-        with pytest.raises(RecordingError, match="already records activevital.EStop"):
+        with pytest.raises(RecordingError, match=r"already records activevital\.EStop"):
             writer.write_message("activevital/r1/arm/estop", sample_messages()[6], 2)
         with pytest.raises(DecodeError):
             writer.write("activevital/r1/arm/estop", b"not a message", 3)

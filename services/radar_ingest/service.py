@@ -121,7 +121,7 @@ def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
             state: ArmState = message  # type: ignore[assignment]
             pose = Pose(vec3(state.position_m), yaw_rad=state.yaw_rad, pitch_rad=state.pitch_rad)
         adc = radar.frame(frame_index, t, pose)
-        stamp = int(round(t * 1e9))
+        stamp = round(t * 1e9)
         pub.frames.put(
             RadarFrame(
                 header=Header(stamp_ns=stamp, frame_id="radar", seq=frame_index),

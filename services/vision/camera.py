@@ -157,7 +157,7 @@ def _capture_sim(
             s = arm_states[-1]
             pose = Pose(vec3(s.position_m), yaw_rad=s.yaw_rad, pitch_rad=s.pitch_rad)
         frame = camera.render(t, pose)
-        frames.put(Capture(int(round(t * 1e9)), frame.color_bgr, frame.depth))
+        frames.put(Capture(round(t * 1e9), frame.color_bgr, frame.depth))
         k += 1
 
 

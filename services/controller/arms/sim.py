@@ -54,7 +54,7 @@ def main(settings: ArmSettings) -> int:
             delay = (wall_time_ns(clock, t) - _now_ns()) / 1e9
             if delay > 0 and ctx.stop.wait(delay):
                 break
-            now_ns = int(round(t * 1e9))
+            now_ns = round(t * 1e9)
             for tag, _, message in ctx.poll(0.0):
                 if tag == Stream.ARM_ESTOP.value:
                     estop.on_estop(message)  # type: ignore[arg-type]
