@@ -9,8 +9,9 @@ reports, as one JSON object on stdout (progress on stderr):
   ``radar/frames`` seqs: count, gaps, duplicates);
 - resident memory (VmRSS from ``/proc/PID/status``) and open files (``/proc/PID/fd``) of every
   service, sampled over the run: start, end, and the least-squares slope;
-- whether this machine sustained the speed: the radar's frame progress against the wall clock
-  (``achieved_speed``, ``max_lag_s``); a machine that cannot keep up is reported, not hidden.
+- whether this machine sustained the speed: the recorded frames' sensor time against their wall-clock
+  reception (``achieved_speed``) and each frame's lag behind the sim clock's schedule
+  (``frame_lag_wall_s``); a machine that cannot keep up is reported, not hidden.
 
 ``python -m activevital.evaluation.soak [--sim-minutes 10] [--speed 8]``. This is a benchmark, not a
 CI test: a full run takes sim-minutes * 60 / speed wall seconds plus start-up.
@@ -83,7 +84,7 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
 
     from activevital.common.bus import BusSettings, get, session
     from activevital.common.keys import status_key
-    from activevital.common.messages import RadarConfig, Status
+    from activevital.common.messages import RadarConfig, SimClock, Status
     from activevital.common.recording import read_recording
     from activevital.demo import _free_port, _start, _stop, _wait_alive, _wait_port
 
@@ -113,8 +114,6 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
     samples: dict[str, list[tuple[float, dict[str, float]]]] = {}
     statuses: dict[str, Status] = {}
     problems: list[str] = []
-    lag_s: list[float] = []
-    progress_sensor_s: list[tuple[float, float]] = []
     try:
         router = _start("router", ["router", "--listen", endpoint], env, log_dir)
         procs.append(router)
@@ -168,9 +167,6 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
                 st = status("radar_ingest")
                 if st is not None:
                     sensor_s = st.counters.get("frames", 0) * period_s
-                    clock_s = float(st.detail.get("sensor_time_s", sensor_s))
-                    lag_s.append(max(0.0, min(clock_s, duration_s) - sensor_s))
-                    progress_sensor_s.append((now, sensor_s))
                     bar.update(max(0, round(sensor_s) - done_s))
                     done_s = max(done_s, round(sensor_s))
                     if st.detail.get("finished") == "true":
@@ -202,18 +198,34 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
         )
         problems += _stop(order[:-2]) + _stop(order[-2:-1]) + _stop(order[-1:])
 
+    # sensor time against the wall: each frame's reception (log_time) against when the sim clock
+    # scheduled it (epoch + stamp / speed)
     seqs = []
-    for recorded in read_recording(record, f"activevital/{ROBOT_ID}/radar/frames"):
-        seqs.append(recorded.decode().header.seq)
+    epoch_ns: int | None = None
+    lags_s: list[float] = []
+    first: tuple[int, int] | None = None
+    last: tuple[int, int] | None = None
+    for recorded in read_recording(
+        record, [f"activevital/{ROBOT_ID}/radar/frames", f"activevital/{ROBOT_ID}/sim/clock"]
+    ):
+        message = recorded.decode()
+        if isinstance(message, SimClock):
+            epoch_ns = message.epoch_wall_ns
+            continue
+        seqs.append(message.header.seq)
+        stamp = message.header.stamp_ns
+        first = first or (stamp, recorded.log_time_ns)
+        last = (stamp, recorded.log_time_ns)
+        if epoch_ns is not None:
+            lags_s.append((recorded.log_time_ns - epoch_ns - stamp / speed) / 1e9)
     unique = sorted(set(seqs))
     published = statuses["radar_ingest"].counters.get("frames", 0) if "radar_ingest" in statuses else None
     vitals_counters = statuses["vitals"].counters if "vitals" in statuses else {}
     vitals_frames = vitals_counters.get("pipeline_frames", 0)
     before_config = vitals_counters.get("frames_before_config", 0)
-    progress = progress_sensor_s
     achieved = None
-    if len(progress) >= 2 and progress[-1][0] > progress[0][0]:
-        achieved = (progress[-1][1] - progress[0][1]) / (progress[-1][0] - progress[0][0])
+    if first is not None and last is not None and last[1] > first[1]:
+        achieved = (last[0] - first[0]) / (last[1] - first[1])
     sustained = achieved is not None and achieved >= 0.95 * speed
     result: dict[str, Any] = {
         "simulated": True,
@@ -222,7 +234,11 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
         "wall_s": round(wall_s, 1),
         "achieved_speed": _round(achieved, 2),
         "speed_sustained": sustained,
-        "max_lag_s": _round(max(lag_s) if lag_s else None, 2),
+        "frame_lag_wall_s": {
+            "p50": _round(float(np.percentile(lags_s, 50)) if lags_s else None, 3),
+            "p99": _round(float(np.percentile(lags_s, 99)) if lags_s else None, 3),
+            "max": _round(max(lags_s) if lags_s else None, 3),
+        },
         "cpu_count": os.cpu_count(),
         "radar_frames_published": published,
         "vitals_frames_received": vitals_frames + before_config,

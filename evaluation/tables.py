@@ -4,13 +4,16 @@ For each seeded random subject (:func:`activevital.sim.scenario.random_scenarios
 
 - **static**: the same subject turned to face the robot (yaw within +-4 degrees [A], dsp-and-sim.md 3.5)
   with the radar 1.0 m in front of the chest, aimed at it, never moving (the paper's user alignment);
-- **proximity** and **active**: the subject as generated (off-axis, turned), the closed loop of camera,
-  vision chest anchor, controller and arm running; the controller's mode is the only difference.
+- **proximity** and **active**: the subject as generated (off-axis), turned away by 30-45 degrees (the
+  sign of its drawn yaw kept; dsp-and-sim.md 3.5 defines proximity by that yaw [A]), the closed loop of
+  camera, vision chest anchor, controller and arm running; the controller's mode is the only difference.
 
 Each recording is synthesised once and every algorithm runs on the same frames (with the same anchors
 and controller status), through the same :class:`~activevital.services.vitals.pipeline.VitalsPipeline`
 the live service runs, scored by :func:`activevital.evaluation.protocol.evaluate`. Windows flagged by
-motion (the arm moving, the body moving) are invalid and not scored, as in the live system.
+motion (the arm moving, the body moving) or by a heart line below the quality gate are invalid and not
+scored, as in the live system; each row reports the share of windows that were valid next to the errors,
+because a stricter gate lowers the error by hiding windows.
 
 The statistics table (the paper's Table 4) is 30 recordings of 25 s in the active paradigm with our
 method, one whole-recording BR and HR each. Everything here is simulated and labelled with its seed.
@@ -50,6 +53,8 @@ DEFAULT_SUBJECTS = 8
 DEFAULT_DURATION_S = 60.0
 STATIC_RANGE_M = 1.0
 STATIC_YAW_DEG = 4.0
+TURNED_YAW_DEG = (30.0, 45.0)
+"""[deg] |yaw| of the subject in the proximity and active paradigms (dsp-and-sim.md 3.5) [A]."""
 STATS_RECORDINGS = 30
 STATS_RECORD_S = 25.0
 STATS_SETTLE_S = 6.0
@@ -90,6 +95,18 @@ def static_scenario(scenario: Scenario, seed: int) -> Scenario:
     }
     arm = {"start_position_m": (1.0 - STATIC_RANGE_M, 0.0, chest[2]), "start_yaw_deg": 0.0, "jitter_mm": 0.0}
     return _with(scenario, subject=subject, arm=arm, camera=CAMERA)
+
+
+def turned_scenario(scenario: Scenario, seed: int) -> Scenario:
+    """The subject of ``scenario`` turned away by |yaw| in :data:`TURNED_YAW_DEG`, keeping its side.
+
+    Uniform yaw over +-45 degrees leaves a third of the subjects within 15 degrees of facing the robot,
+    where proximity is the static setting at a shorter range; the paradigm as the paper and
+    dsp-and-sim.md 3.5 describe it is the robot arriving beside a subject who sits turned away.
+    """
+    rng = np.random.default_rng([seed, 0x7A2D])
+    side = 1.0 if scenario.subject.yaw_deg >= 0 else -1.0
+    return _with(scenario, subject={"yaw_deg": side * float(rng.uniform(*TURNED_YAW_DEG))})
 
 
 def simulate(scenario: Scenario, paradigm: str, duration_s: float) -> Recording:
@@ -171,7 +188,7 @@ def _subject_task(args: tuple[Scenario, int, float, list[str]]) -> list[dict[str
     scenario, seed, duration_s, names = args
     out = []
     for paradigm in PARADIGMS:
-        subject = static_scenario(scenario, seed) if paradigm == "static" else scenario
+        subject = static_scenario(scenario, seed) if paradigm == "static" else turned_scenario(scenario, seed)
         rec = simulate(subject, paradigm, duration_s)
         for name in names:
             estimates = run_chain(rec, name)
@@ -260,7 +277,7 @@ def run_tables(
             chosen = [r for r in results if r["paradigm"] == paradigm and r["algorithm"] == name]
             estimates = [VitalsEstimate.model_validate(e) for r in chosen for e in r["estimates"]]
             # Score subject by subject (each has its own truth), then pool the per-window errors.
-            hr_err, bi_err, windows, intervals, invalid = [], [], 0, 0, 0
+            hr_err, bi_err, windows, intervals, invalid, br_invalid = [], [], 0, 0, 0, 0
             for r in chosen:
                 metrics = evaluate(
                     [VitalsEstimate.model_validate(e) for e in r["estimates"]],
@@ -272,6 +289,7 @@ def run_tables(
                 windows += metrics["hr_windows"]
                 intervals += metrics["bi_intervals"]
                 invalid += metrics["hr_invalid"]
+                br_invalid += metrics["br_invalid"]
             hr, bi = _errors(hr_err), _errors(bi_err)
             rows.append(
                 {
@@ -286,6 +304,8 @@ def run_tables(
                     "bi_intervals": intervals,
                     "hr_invalid_windows": invalid,
                     "windows": len(estimates),
+                    "valid_fraction": 1.0 - invalid / len(estimates) if estimates else None,
+                    "br_valid_fraction": 1.0 - br_invalid / len(estimates) if estimates else None,
                     "median_incidence_deg": float(np.median([r["median_incidence_deg"] for r in chosen])),
                 }
             )
@@ -351,14 +371,18 @@ def markdown(rows: list[dict[str, Any]], statistics: dict[str, Any]) -> str:
     def f(v: float | None, digits: int = 2) -> str:
         return "-" if v is None else f"{v:.{digits}f}"
 
+    def pct(v: float | None) -> str:
+        return "-" if v is None else f"{100 * v:.0f} %"
+
     lines = [
-        "| paradigm | algorithm | BI MAE [s] | BI RMSE [s] | HR MAE [bpm] | HR RMSE [bpm] | HR windows | BI intervals |",
-        "|---|---|---|---|---|---|---|---|",
+        "| paradigm | algorithm | BI MAE [s] | BI RMSE [s] | HR MAE [bpm] | HR RMSE [bpm] | HR windows | HR valid | BR valid | BI intervals |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['paradigm']} | {r['algorithm']} | {f(r['bi_mae_s'])} | {f(r['bi_rmse_s'])} | "
-            f"{f(r['hr_mae_bpm'])} | {f(r['hr_rmse_bpm'])} | {r['n']} | {r['bi_intervals']} |"
+            f"{f(r['hr_mae_bpm'])} | {f(r['hr_rmse_bpm'])} | {r['n']} | {pct(r.get('valid_fraction'))} | "
+            f"{pct(r.get('br_valid_fraction'))} | {r['bi_intervals']} |"
         )
     lines += [
         "",

@@ -185,15 +185,17 @@ class Arm(_Section):
     start_pitch_deg: float = Field(
         default=0.0, ge=-60.0, le=60.0, description="[deg] boresight pitch at start (down positive)"
     )
-    max_speed_m_s: float = Field(default=0.25, gt=0.0, le=2.0, description="[m/s] translational speed limit")
+    # [A] A light service arm (e.g. a 6-7 DoF cobot wrist) that can do 0.5 m/s; the controller keeps it
+    # at 0.25 m/s within 0.6 m of the person (ControllerSettings.near_person_m).
+    max_speed_m_s: float = Field(default=0.5, gt=0.0, le=2.0, description="[m/s] translational speed limit")
     max_accel_m_s2: float = Field(
-        default=0.5, gt=0.0, le=20.0, description="[m/s^2] translational acceleration limit"
+        default=1.0, gt=0.0, le=20.0, description="[m/s^2] translational acceleration limit"
     )
     max_angular_speed_deg_s: float = Field(
-        default=45.0, gt=0.0, le=720.0, description="[deg/s] yaw and pitch rate limit"
+        default=90.0, gt=0.0, le=720.0, description="[deg/s] yaw and pitch rate limit"
     )
     max_angular_accel_deg_s2: float = Field(
-        default=90.0, gt=0.0, le=7200.0, description="[deg/s^2] yaw and pitch acceleration limit"
+        default=180.0, gt=0.0, le=7200.0, description="[deg/s^2] yaw and pitch acceleration limit"
     )
     workspace_min_m: Vec3 = Field(
         default=(-0.3, -0.7, 0.4), description="[m] lower corner of the reachable box"

@@ -349,7 +349,7 @@ def one_step(settings, arm, chest, normal=None):
 
 def test_max_step_clips_a_long_move():
     arm = KinematicArm([0.0, 0.0, 1.2])
-    command, status = one_step(ControllerSettings(), arm, np.array([1.3, 0.3, 1.2]))
+    command, status = one_step(ControllerSettings(max_step_m=0.05), arm, np.array([1.3, 0.3, 1.2]))
     assert np.linalg.norm(np.asarray(command.position_m) - arm.position) == pytest.approx(0.05)
     assert "step" in status.clipped
 
@@ -385,6 +385,21 @@ def test_speed_and_acceleration_limits_shape_the_commanded_speed():
     arm.speed = 0.35
     command, status = one_step(ControllerSettings(max_speed_m_s=0.3), arm, np.array([1.3, 0.3, 1.2]))
     assert command.max_speed_m_s == pytest.approx(0.3)
+    assert "speed" in status.clipped
+
+
+def test_speed_limit_falls_near_the_person():
+    settings = ControllerSettings(
+        max_speed_m_s=0.5, near_speed_m_s=0.2, near_person_m=0.6, max_accel_m_s2=100.0
+    )
+    far = KinematicArm([0.0, 0.0, 1.2])
+    far.speed = 0.5
+    command, _ = one_step(settings, far, np.array([1.6, 0.4, 1.2]))
+    assert command.max_speed_m_s == pytest.approx(0.5)
+    near = KinematicArm([0.9, 0.0, 1.2])
+    near.speed = 0.5
+    command, status = one_step(settings, near, np.array([1.3, 0.1, 1.2]))
+    assert command.max_speed_m_s == pytest.approx(0.2)
     assert "speed" in status.clipped
 
 

@@ -98,7 +98,7 @@ class ControllerSettings(BaseModel):
     step_gain: float = Field(
         default=0.8, gt=0, le=1, description="[-] fraction of the error commanded per step [A]"
     )
-    max_step_m: float = Field(default=0.05, gt=0, description="[m] longest translation per command [A]")
+    max_step_m: float = Field(default=0.10, gt=0, description="[m] longest translation per command [A]")
     approach_band_m: float = Field(
         default=0.10,
         gt=0,
@@ -133,6 +133,15 @@ class ControllerSettings(BaseModel):
         default=0.4, ge=0, description="[m] closest approach of the radar to the chest [A]"
     )
     max_speed_m_s: float = Field(default=0.4, gt=0, description="[m/s] translational speed limit [A]")
+    near_person_m: float = Field(
+        default=0.6,
+        gt=0,
+        description="[m] closer than this to the chest the speed limit falls to near_speed_m_s: speed and "
+        "separation monitoring in the spirit of ISO/TS 15066 [A]",
+    )
+    near_speed_m_s: float = Field(
+        default=0.25, gt=0, description="[m/s] translational speed limit near the person [A]"
+    )
     max_accel_m_s2: float = Field(
         default=1.0, gt=0, description="[m/s^2] translational acceleration limit [A]"
     )
@@ -542,8 +551,15 @@ class Controller:
         )
         distance = float(np.linalg.norm(target - current))
         remaining = float(np.linalg.norm(evaluation.desired_position - current))
+        separation = min(
+            float(np.linalg.norm(current - evaluation.chest_point_base)),
+            float(np.linalg.norm(target - evaluation.chest_point_base)),
+        )
+        speed_limit = (
+            s.max_speed_m_s if separation >= s.near_person_m else min(s.max_speed_m_s, s.near_speed_m_s)
+        )
         speed, speed_clips = safety.limit_speed(
-            distance, period, arm.speed_m_s, s.max_speed_m_s, s.max_accel_m_s2, braking_distance_m=remaining
+            distance, period, arm.speed_m_s, speed_limit, s.max_accel_m_s2, braking_distance_m=remaining
         )
         clipped += speed_clips
         command = ArmCommand(

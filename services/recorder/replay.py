@@ -41,6 +41,8 @@ def main(settings: ReplaySettings) -> int:
     check_schemas(settings.input, info["channels"])
 
     def body(ctx: ServiceContext) -> None:
+        import zenoh
+
         t0 = info["start_ns"]
         start_ns = t0 + int(settings.start_s * 1e9)
         end_ns = t0 + int(settings.end_s * 1e9) if settings.end_s is not None else None
@@ -63,7 +65,11 @@ def main(settings: ReplaySettings) -> int:
                 )
                 pub = publishers.get(out_key)
                 if pub is None:
-                    pub = ctx.session.declare_publisher(out_key)
+                    pub = ctx.session.declare_publisher(
+                        out_key,
+                        congestion_control=zenoh.CongestionControl.BLOCK,
+                        reliability=zenoh.Reliability.RELIABLE,
+                    )
                     publishers[out_key] = pub
                     ctx._declared.append(pub)
                 pub.put(recorded.payload)  # type: ignore[attr-defined]

@@ -7,12 +7,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..dsp.hampel import hampel
-from ..dsp.harmonics import breath_phase, subtract_breath_harmonics
 from ..dsp.phase import circle_fit_center, phase_difference, unwrapped_phase
 from ..dsp.spectrum import (
     band_limited_waveform,
     fir_band_response,
     gaussian_smooth,
+    harmonic_sum,
     magnitude_spectrum,
     spectral_centroid,
     spectral_peaks,
@@ -66,37 +66,6 @@ def choose_heart_peak(
     return top
 
 
-def harmonic_sum(
-    freqs: np.ndarray,
-    spectrum: np.ndarray,
-    band_hz: tuple[float, float],
-    harmonics: int,
-    *,
-    fundamental: np.ndarray | None = None,
-) -> np.ndarray:
-    """Harmonic-sum score of candidate heart lines: ``sum_h S(h f) / floor_h`` [A].
-
-    Each harmonic h is read from ``spectrum`` at ``h f`` and divided by the median of ``spectrum`` over
-    its own band ``h * band_hz`` (the first difference raises the noise floor with frequency, so raw
-    magnitudes would let the highest harmonic dominate). Harmonics above the grid are skipped. The
-    result is non-zero only inside ``band_hz``; ``fundamental`` replaces the first term (e.g. the
-    band-passed spectrum).
-    """
-    low, high = band_hz
-    band = (freqs >= low) & (freqs <= high)
-    score = np.zeros_like(spectrum)
-    for h in range(1, harmonics + 1):
-        if h * high > freqs[-1]:
-            break
-        source = fundamental if h == 1 and fundamental is not None else spectrum
-        inside = (freqs >= h * low) & (freqs <= h * high)
-        floor = float(np.median(source[inside]))
-        if not floor > 0:
-            continue
-        score[band] += np.interp(h * freqs[band], freqs, source) / floor
-    return score
-
-
 @dataclass(frozen=True)
 class ActiveVital:
     """The paper's chain [P] with the note's parameters and our refinements [A].
@@ -108,21 +77,27 @@ class ActiveVital:
     4. Magnitude spectrum ``|FFT(w Δφ)|``, Hann, 4096 points [P for |FFT|, A for the rest].
     5. "Gaussian smoothing and FIR band-pass" applied to the spectrum:
        ``P_band = G_sigma * (|H_band| P)``, sigma 0.02 Hz, Hamming FIRs of 401/161 taps at 20 Hz [A].
-    6. HR = 60 x energy-weighted centroid of ``P_heart`` [P]; the centroid mode is a parameter
+    6. The heartbeat is a sharp pulse, so its chest motion is rich in harmonics and the difference
+       raises them further: in simulation the 2nd-3rd heart harmonic often stands above the
+       fundamental, while the respiration's own harmonics (smeared by breath-to-breath variability)
+       are the strongest lines in 0.8-2.0 Hz. The heart line is therefore scored by the harmonic sum
+       of ``heart_harmonics`` harmonics, each normalised by its own band's floor
+       (:func:`~..dsp.spectrum.harmonic_sum`) [A]; with 4 harmonics a noise-only window exceeds the
+       8 dB quality gate in about 1 % of cases (95th percentile 7.5 dB) [V].
+    7. HR = 60 x energy-weighted centroid of the score [P]; the centroid mode is a parameter
        (``local``, ±0.1 Hz around the chosen peak, is the default because the literal full-band
        centroid is pulled to the band centre) and the peak is chosen harmonic-aware (a respiration
        harmonic loses to a nearby non-harmonic line) [A].
-    7. Respiration: ``Δφ`` integrated back to displacement (cumsum), band-passed 0.1–0.6 Hz in the
+    8. Respiration: ``Δφ`` integrated back to displacement (cumsum), band-passed 0.1–0.6 Hz in the
        frequency domain, breath peaks by ``find_peaks`` (distance 0.6 / f_r, prominence 0.3 IQR,
        parabolic refinement) [A]; ``BR = 60 (K-1) / (t_K - t_1)`` [P].
     """
 
     params: ChainParams = field(default_factory=ChainParams)
     name: str = "activevital"
-    breath_harmonics: int = 12
-    """[-] respiration harmonics removed breath-synchronously before the heart search; 0: none [A]"""
-    heart_harmonics: int = 1
-    """[-] heart harmonics summed (each over its own band's floor) in the heart-line score [A]"""
+    heart_harmonics: int = 4
+    """[-] heart harmonics summed, each over its own band's floor, in the heart-line score; 1 is the
+    paper's fundamental-only spectrum [A]"""
 
     def estimate(
         self,
@@ -151,13 +126,7 @@ class ActiveVital:
         br, br_quality, peaks, breath_mm, breath_hz = breath_branch(toward_m, fs_hz, p)
 
         heart_band = band_within_nyquist(p.heart_band_hz, fs_hz)
-        cardiac = refined
-        if self.breath_harmonics and breath_hz is not None:
-            orders = min(self.breath_harmonics, int((heart_band[1] + 0.3) / breath_hz))
-            if orders >= 1:
-                psi = breath_phase(toward_m, fs_hz, breath_hz)
-                cardiac = subtract_breath_harmonics(refined, psi, orders)
-        freqs, spectrum = magnitude_spectrum(cardiac, fs_hz, p.nfft)
+        freqs, spectrum = magnitude_spectrum(refined, fs_hz, p.nfft)
         response = fir_band_response(
             fs_hz, *heart_band, scaled_taps(p.heart_fir_taps, fs_hz), freqs.size * 2 - 2
         )

@@ -14,6 +14,7 @@ __all__ = [
     "band_limited_waveform",
     "fir_band_response",
     "gaussian_smooth",
+    "harmonic_sum",
     "magnitude_spectrum",
     "parabolic_peak",
     "spectral_centroid",
@@ -257,3 +258,58 @@ def spectral_centroid(
     if not total > 0:
         return None
     return float((freqs * weights).sum() / total)
+
+
+def harmonic_sum(
+    freqs: np.ndarray,
+    spectrum: np.ndarray,
+    band_hz: tuple[float, float],
+    harmonics: int,
+    *,
+    fundamental: np.ndarray | None = None,
+) -> np.ndarray:
+    """Harmonic-sum score of candidate fundamentals: ``sum_h S(h f) / floor_h`` [A].
+
+    Parameters
+    ----------
+    freqs : numpy.ndarray
+        [Hz], uniform grid from 0, shape (F,).
+    spectrum : numpy.ndarray
+        Magnitude on ``freqs``, shape (F,).
+    band_hz : tuple of float
+        [Hz] band of the candidate fundamentals.
+    harmonics : int
+        Harmonics summed, >= 1.
+    fundamental : numpy.ndarray, optional
+        Replaces ``spectrum`` for the first term (e.g. the band-passed spectrum), shape (F,).
+
+    Returns
+    -------
+    numpy.ndarray
+        [-] shape (F,), zero outside ``band_hz``.
+
+    Each harmonic h is read from ``spectrum`` at ``h f`` and divided by the median of ``spectrum`` over
+    its own band ``h * band_hz`` (the first difference raises the noise floor with frequency, so raw
+    magnitudes would let the highest harmonic dominate). Harmonics above the grid are skipped. The
+    result is non-zero only inside ``band_hz``; ``fundamental`` replaces the first term (e.g. the
+    band-passed spectrum).
+    """
+    if freqs.shape != spectrum.shape or freqs.ndim != 1:
+        raise ValueError("freqs and spectrum must be 1-D and of the same shape")
+    if fundamental is not None and fundamental.shape != spectrum.shape:
+        raise ValueError("fundamental must have the shape of spectrum")
+    if harmonics < 1:
+        raise ValueError(f"harmonics must be >= 1, got {harmonics}")
+    low, high = band_hz
+    band = (freqs >= low) & (freqs <= high)
+    score = np.zeros_like(spectrum)
+    for h in range(1, harmonics + 1):
+        if h * high > freqs[-1]:
+            break
+        source = fundamental if h == 1 and fundamental is not None else spectrum
+        inside = (freqs >= h * low) & (freqs <= h * high)
+        floor = float(np.median(source[inside]))
+        if not floor > 0:
+            continue
+        score[band] += np.interp(h * freqs[band], freqs, source) / floor
+    return score
