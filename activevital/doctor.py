@@ -26,7 +26,7 @@ from activevital.common import codec
 from activevital.common.bus import BusSettings, zenoh_config
 from activevital.common.errors import ActiveVitalError
 from activevital.common.keys import Stream, liveliness_key, status_key, stream_of
-from activevital.common.messages import SimClock, Status
+from activevital.common.messages import Message, SimClock, Status
 
 # Stamps before 2001-09-09 (1e9 s of Unix time) are not Unix time: simulated or a free-running clock.
 UNIX_STAMP_MIN_NS = 10**18
@@ -136,7 +136,7 @@ def _watch_streams(zsession, bus: BusSettings, watch_s: float) -> dict[str, _Str
         if watch is None:
             return
         try:
-            message = codec.decode(sample.payload.to_bytes())
+            message: Message = codec.decode(sample.payload.to_bytes())
         except ActiveVitalError:
             with lock:
                 watch.undecodable += 1

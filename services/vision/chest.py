@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from activevital.common.messages import CameraInfo, ChestAnchor, Header
+from activevital.common.messages import CameraInfo, ChestAnchor, Header, vec3
 
 LEFT_SHOULDER = 5
 RIGHT_SHOULDER = 6
@@ -517,14 +517,17 @@ def chest_anchor(
     pixel = anchor_pixel(points_px, scores, alpha=alpha, beta=beta, min_score=min_score)
     flags = list(pixel.flags)
     out_header = header.model_copy(update={"frame_id": CAMERA_OPTICAL_FRAME})
-    common = {
-        "header": out_header,
-        "shoulder_width_px": pixel.shoulder_width_px,
-        "image_width": info.width,
-        "image_height": info.height,
-    }
     if pixel.u is None or pixel.v is None:
-        return ChestAnchor(valid=False, u_px=0.0, v_px=0.0, flags=flags, **common)
+        return ChestAnchor(
+            header=out_header,
+            valid=False,
+            u_px=0.0,
+            v_px=0.0,
+            flags=flags,
+            shoulder_width_px=pixel.shoulder_width_px,
+            image_width=info.width,
+            image_height=info.height,
+        )
 
     torso = np.asarray(points_px, dtype=np.float64)[list(TORSO_KEYPOINTS)]
     in_image = (
@@ -541,7 +544,7 @@ def chest_anchor(
     if depth_m is None:
         flags.append(FLAG_DEPTH_INVALID)
     else:
-        point_m = tuple(float(c) for c in back_project(pixel.u, pixel.v, depth_m, info))
+        point_m = vec3(back_project(pixel.u, pixel.v, depth_m, info))
 
     normal = None
     if estimate_normal:
@@ -550,10 +553,11 @@ def chest_anchor(
         if fitted is None:
             flags.append(FLAG_NORMAL_INVALID)
         else:
-            normal = tuple(float(c) for c in fitted)
+            normal = vec3(fitted)
 
     valid = not ({FLAG_KEYPOINT_MISSING, FLAG_LOW_SCORE, FLAG_DEPTH_INVALID} & set(flags))
     return ChestAnchor(
+        header=out_header,
         valid=valid,
         u_px=pixel.u,
         v_px=pixel.v,
@@ -561,5 +565,7 @@ def chest_anchor(
         point_m=point_m,
         normal=normal,
         flags=flags,
-        **common,
+        shoulder_width_px=pixel.shoulder_width_px,
+        image_width=info.width,
+        image_height=info.height,
     )
