@@ -15,9 +15,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
-import socket
-import subprocess
 import sys
 import threading
 import time
@@ -26,12 +23,12 @@ from pathlib import Path
 
 from activevital.common import codec
 from activevital.common.bus import BusSettings, session
-from activevital.common.errors import ActiveVitalError, BusError, ConfigError
-from activevital.common.keys import Stream, liveliness_key
+from activevital.common.errors import ActiveVitalError, ConfigError
+from activevital.common.keys import Stream
 from activevital.common.messages import ControllerStatus, SimTruth, VitalsEstimate
+from activevital.processes import Proc, free_port, start, stop, wait_alive, wait_port
 
 ROBOT_ID = "demo"
-STOP_GRACE_S = 5.0
 ANCHOR_MAX_AGE_S = 0.5
 COMMAND_MAX_AGE_S = 0.5
 
@@ -53,13 +50,6 @@ class DemoOptions:
 
 
 @dataclass
-class _Proc:
-    name: str
-    popen: subprocess.Popen
-    log_path: Path
-
-
-@dataclass
 class _Live:
     """What the demo sees on the bus while the run goes on."""
 
@@ -67,77 +57,6 @@ class _Live:
     estimates: list[VitalsEstimate] = field(default_factory=list)
     status: ControllerStatus | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _wait_port(port: int, proc: _Proc, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if proc.popen.poll() is not None:
-            raise BusError(f"the router exited with code {proc.popen.returncode}; see {proc.log_path}")
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            s.settimeout(0.2)
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.05)
-    raise BusError(f"the router did not listen on 127.0.0.1:{port} within {timeout_s} s")
-
-
-def _start(name: str, args: list[str], env: dict[str, str], log_dir: Path) -> _Proc:
-    log_path = log_dir / f"{name}.log"
-    log = open(log_path, "wb")  # noqa: SIM115 - handed to the child, closed at stop
-    popen = subprocess.Popen(
-        [sys.executable, "-m", "activevital.cli", *args],
-        env=env,
-        stdin=subprocess.DEVNULL,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-    )
-    log.close()
-    return _Proc(name, popen, log_path)
-
-
-def _stop(procs: list[_Proc]) -> list[str]:
-    """SIGTERM every process (in the order given), SIGKILL any that outlives the grace period."""
-    problems = []
-    for p in procs:
-        if p.popen.poll() is None:
-            p.popen.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + STOP_GRACE_S
-    for p in procs:
-        try:
-            p.popen.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            p.popen.kill()
-            p.popen.wait()
-            problems.append(f"{p.name} ignored SIGTERM for {STOP_GRACE_S} s and was killed")
-            continue
-        if p.popen.returncode not in (0, -signal.SIGTERM):
-            problems.append(f"{p.name} exited with code {p.popen.returncode} (log: {p.log_path})")
-    return problems
-
-
-def _wait_alive(bus: BusSettings, zsession, names: list[str], procs: list[_Proc], timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    missing = set(names)
-    while missing and time.monotonic() < deadline:
-        for p in procs:
-            if p.popen.poll() is not None:
-                tail = p.log_path.read_text(errors="replace")[-2000:]
-                raise ActiveVitalError(f"{p.name} exited at start (code {p.popen.returncode}):\n{tail}")
-        for reply in zsession.liveliness().get(liveliness_key(bus.robot_id, "*"), timeout=1.0):
-            if reply.ok is not None:
-                missing.discard(str(reply.ok.key_expr).rsplit("/", 1)[-1])
-        if missing:
-            time.sleep(0.1)
-    if missing:
-        raise ActiveVitalError(f"services not alive after {timeout_s} s: {sorted(missing)}")
 
 
 def _fmt(v: float | None, width: int = 6) -> str:
@@ -157,7 +76,7 @@ def run_demo(options: DemoOptions) -> int:
     record.parent.mkdir(parents=True, exist_ok=True)
     log_dir = record.with_suffix("").with_name(record.stem + "-logs")
     log_dir.mkdir(parents=True, exist_ok=True)
-    port = _free_port()
+    port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     env = dict(os.environ)
     env.update({"ACTIVEVITAL_CONNECT": endpoint, "ACTIVEVITAL_ROBOT_ID": ROBOT_ID, "PYTHONUNBUFFERED": "1"})
@@ -178,14 +97,14 @@ def run_demo(options: DemoOptions) -> int:
     )
     say(f"  recording {record}   logs {log_dir}/   bus {endpoint}")
 
-    procs: list[_Proc] = []
-    services: list[_Proc] = []
+    procs: list[Proc] = []
+    services: list[Proc] = []
     problems: list[str] = []
     live = _Live()
     try:
-        router = _start("router", ["router", "--listen", endpoint], env, log_dir)
+        router = start("router", ["router", "--listen", endpoint], env, log_dir)
         procs.append(router)
-        _wait_port(port, router, 30.0)
+        wait_port(port, router, 30.0)
         plan = [
             ("recorder", ["record", "-o", str(record)]),
             ("vitals", ["vitals", "--algorithm", options.algorithm]),
@@ -206,10 +125,10 @@ def run_demo(options: DemoOptions) -> int:
             ("camera", ["camera", "--driver", "sim"]),
         ]
         for name, args in plan:
-            services.append(_start(name, args, env, log_dir))
+            services.append(start(name, args, env, log_dir))
         procs.extend(services)
         with session(bus) as zs:
-            _wait_alive(bus, zs, [n for n, _ in plan], procs, options.start_timeout_s)
+            wait_alive(bus, zs, [n for n, _ in plan], procs, options.start_timeout_s)
             subs = _watch(zs, bus, live)
             radar_args = [
                 "radar-ingest",
@@ -224,10 +143,10 @@ def run_demo(options: DemoOptions) -> int:
                 "--speed",
                 str(options.speed),
             ]
-            radar = _start("radar_ingest", radar_args, env, log_dir)
+            radar = start("radar_ingest", radar_args, env, log_dir)
             procs.append(radar)
             services.append(radar)
-            _wait_alive(bus, zs, ["radar_ingest"], procs, options.start_timeout_s)
+            wait_alive(bus, zs, ["radar_ingest"], procs, options.start_timeout_s)
             say(
                 f"{'t [s]':>7} {'HR true':>8} {'HR est':>7} {'BR true':>8} {'BR est':>7} {'state':>8} {'incid.':>7}  flags"
             )
@@ -242,8 +161,8 @@ def run_demo(options: DemoOptions) -> int:
             + [p for p in procs if p.name == "recorder"]
             + [p for p in procs if p.name == "router"]
         )
-        problems += _stop(order[:-2])
-        problems += _stop(order[-2:-1]) + _stop(order[-1:])
+        problems += stop(order[:-2])
+        problems += stop(order[-2:-1]) + stop(order[-1:])
 
     summary = _summarise(options, scenario.name, seed, record, problems)
     _print_summary(summary, say)
@@ -289,7 +208,7 @@ def _watch(zs, bus: BusSettings, live: _Live) -> list:
     ]
 
 
-def _run_until_done(options: DemoOptions, live: _Live, procs: list[_Proc], say) -> None:
+def _run_until_done(options: DemoOptions, live: _Live, procs: list[Proc], say) -> None:
     """Print windows as they come; return when the scenario's sensor time has run out."""
     end_ns = int(options.duration_s * 1e9)
     printed = 0

@@ -62,9 +62,9 @@ def run_k(k: int, config, cubes: list[np.ndarray], sensor_s: float, log_dir: Pat
     from activevital.common.bus import BusSettings, get, session
     from activevital.common.keys import key, status_key
     from activevital.common.messages import Header, RadarFrame, Status, VitalsEstimate
-    from activevital.demo import _free_port, _start, _stop, _wait_alive, _wait_port
+    from activevital.processes import free_port, start, stop, wait_alive, wait_port
 
-    port = _free_port()
+    port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     env = dict(os.environ)
     env.update({"ACTIVEVITAL_CONNECT": endpoint, "ACTIVEVITAL_ROBOT_ID": "scale", "PYTHONUNBUFFERED": "1"})
@@ -81,13 +81,13 @@ def run_k(k: int, config, cubes: list[np.ndarray], sensor_s: float, log_dir: Pat
     lock = threading.Lock()
     procs = []
     try:
-        router = _start(f"router_k{k}", ["router", "--listen", endpoint], env, log_dir)
+        router = start(f"router_k{k}", ["router", "--listen", endpoint], env, log_dir)
         procs.append(router)
-        _wait_port(port, router, 30.0)
-        vitals = _start(f"vitals_k{k}", ["vitals", "--robots", "*"], env, log_dir)
+        wait_port(port, router, 30.0)
+        vitals = start(f"vitals_k{k}", ["vitals", "--robots", "*"], env, log_dir)
         procs.append(vitals)
         with session(bus) as zs:
-            _wait_alive(bus, zs, ["vitals"], procs, 120.0)
+            wait_alive(bus, zs, ["vitals"], procs, 120.0)
 
             def status() -> Status | None:
                 try:
@@ -163,7 +163,7 @@ def run_k(k: int, config, cubes: list[np.ndarray], sensor_s: float, log_dir: Pat
             st = status() or st
             sub.undeclare()
     finally:
-        _stop(procs)
+        stop(procs)
     counters = st.counters if st is not None else {}
     with lock:
         got = list(received)

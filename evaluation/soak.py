@@ -86,7 +86,7 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
     from activevital.common.keys import status_key
     from activevital.common.messages import RadarConfig, SimClock, Status
     from activevital.common.recording import read_recording
-    from activevital.demo import _free_port, _start, _stop, _wait_alive, _wait_port
+    from activevital.processes import free_port, start, stop, wait_alive, wait_port
 
     duration_s = sim_minutes * 60.0
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -94,7 +94,7 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
     record = out_dir / f"soak-{stamp}.mcap"
     log_dir = out_dir / f"soak-{stamp}-logs"
     log_dir.mkdir(parents=True, exist_ok=True)
-    port = _free_port()
+    port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     env = dict(os.environ)
     env.update({"ACTIVEVITAL_CONNECT": endpoint, "ACTIVEVITAL_ROBOT_ID": ROBOT_ID, "PYTHONUNBUFFERED": "1"})
@@ -115,13 +115,13 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
     statuses: dict[str, Status] = {}
     problems: list[str] = []
     try:
-        router = _start("router", ["router", "--listen", endpoint], env, log_dir)
+        router = start("router", ["router", "--listen", endpoint], env, log_dir)
         procs.append(router)
-        _wait_port(port, router, 30.0)
+        wait_port(port, router, 30.0)
         for name, args in plan:
-            procs.append(_start(name, args, env, log_dir))
+            procs.append(start(name, args, env, log_dir))
         with session(bus) as zs:
-            _wait_alive(bus, zs, [n for n, _ in plan], procs, 120.0)
+            wait_alive(bus, zs, [n for n, _ in plan], procs, 120.0)
             radar_args = [
                 "radar-ingest",
                 "--driver",
@@ -133,9 +133,9 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
                 "--speed",
                 str(speed),
             ]
-            radar = _start("radar_ingest", radar_args, env, log_dir)
+            radar = start("radar_ingest", radar_args, env, log_dir)
             procs.append(radar)
-            _wait_alive(bus, zs, ["radar_ingest"], procs, 120.0)
+            wait_alive(bus, zs, ["radar_ingest"], procs, 120.0)
             wall0 = time.monotonic()
 
             def status(name: str) -> Status | None:
@@ -196,7 +196,7 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
             + [p for p in procs if p.name == "recorder"]
             + [p for p in procs if p.name == "router"]
         )
-        problems += _stop(order[:-2]) + _stop(order[-2:-1]) + _stop(order[-1:])
+        problems += stop(order[:-2]) + stop(order[-2:-1]) + stop(order[-1:])
 
     # sensor time against the wall: each frame's reception (log_time) against when the sim clock
     # scheduled it (epoch + stamp / speed)
