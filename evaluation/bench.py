@@ -53,6 +53,9 @@ def run_bench(
 ) -> int:
     """Run one benchmark and print its JSON."""
     rest = list(rest or [])
+    if "--json" in rest:  # `activevital bench NAME --json`: the flag after the name lands in rest
+        rest.remove("--json")
+        json_output = True
     if what == "codec":
         from activevital.evaluation.codec_bench import run
 

@@ -25,6 +25,7 @@ import numpy as np
 from activevital.common import codec
 from activevital.common import messages as m
 from activevital.common.errors import DecodeError
+from activevital.evaluation.samples import sample_messages
 
 KINDS = (
     "random_bytes",
@@ -45,91 +46,7 @@ KINDS = (
 
 def seed_messages() -> dict[type[m.Message], m.Message]:
     """One valid message of every class (the starting point of every mutation)."""
-    h = m.Header(stamp_ns=1_000_000_000, frame_id="radar", seq=3)
-    rng = np.random.default_rng(0)
-    config = m.RadarConfig(
-        header=h,
-        start_frequency_hz=57.5e9,
-        slope_hz_per_s=91.5e12,
-        sample_rate_hz=2e6,
-        samples_per_chirp=16,
-        chirps_per_frame=2,
-        chirp_repetition_s=71.8e-6,
-        frame_period_s=0.05,
-        num_rx=3,
-    )
-    out: list[m.Message] = [
-        config,
-        m.RadarFrame(
-            header=h,
-            config_id=config.config_id(),
-            frame_index=7,
-            adc=rng.integers(-2000, 2000, (3, 2, 16)).astype(np.int16),
-        ),
-        m.CameraInfo(header=h, width=64, height=48, fx=60.0, fy=60.0, cx=31.5, cy=23.5),
-        m.Image(
-            header=h, encoding="mono16", width=4, height=3, data=np.arange(12, dtype=np.uint16).reshape(3, 4)
-        ),
-        m.Keypoints2D(
-            header=h,
-            image_width=64,
-            image_height=48,
-            points_px=rng.uniform(0, 48, (17, 2)).astype(np.float32),
-            scores=np.full(17, 0.9, np.float32),
-            box_px=(0.0, 0.0, 64.0, 48.0),
-        ),
-        m.ChestAnchor(
-            header=h,
-            valid=True,
-            u_px=33.0,
-            v_px=20.5,
-            depth_m=0.8,
-            point_m=(0.0, -0.05, 0.8),
-            normal=(0.0, 0.0, -1.0),
-            image_width=64,
-            image_height=48,
-        ),
-        m.ArmCommand(header=h, position_m=(0.1, 0.2, 0.95), yaw_rad=0.1, pitch_rad=-0.05),
-        m.ArmState(header=h, position_m=(0.1, 0.2, 0.95), yaw_rad=0.1, pitch_rad=0.0, speed_m_s=0.0),
-        m.EStop(header=h, engaged=True, reason="fuzz"),
-        m.ControllerStatus(header=h, state=m.ControllerState.HOLD, paradigm="active", incidence_deg=3.0),
-        m.VitalsEstimate(
-            header=h,
-            algorithm="activevital",
-            window_start_ns=0,
-            window_end_ns=2,
-            hr_bpm=70.0,
-            br_bpm=12.0,
-            range_bin=3,
-            range_m=0.8,
-            frames=40,
-        ),
-        m.VitalsWaveform(
-            header=h,
-            algorithm="activevital",
-            window_start_ns=0,
-            sample_rate_hz=20.0,
-            breath_mm=rng.normal(size=40).astype(np.float32),
-            heart_mm=rng.normal(size=40).astype(np.float32),
-        ),
-        m.SimTruth(
-            header=h,
-            scenario="aligned",
-            seed=1,
-            br_bpm=12.0,
-            hr_bpm=72.0,
-            chest_point_m=(1.0, 0.0, 1.05),
-            chest_normal=(-1.0, 0.0, 0.0),
-            radar_position_m=(0.2, 0.0, 1.05),
-            range_m=0.8,
-            incidence_deg=2.0,
-        ),
-        m.SimClock(
-            header=h, epoch_wall_ns=1, speed=4.0, duration_s=40.0, scenario="aligned", scenario_json="{}"
-        ),
-        m.Status(header=h, service="vitals", state="running", uptime_s=1.5, counters={"frames": 10}),
-    ]
-    seeds = {type(msg): msg for msg in out}
+    seeds = {type(msg): msg for msg in sample_messages(frame_shape=(3, 2, 16), waveform_samples=40)}
     missing = set(m.ALL_MESSAGES) - set(seeds)
     if missing:
         raise RuntimeError(f"fuzz seeds lack {sorted(c.__name__ for c in missing)}")
