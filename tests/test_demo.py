@@ -110,6 +110,12 @@ def demo_run(tmp_path_factory) -> dict:
         text=True,
         timeout=60,
     )
+    status = subprocess.run(
+        [sys.executable, "-m", "activevital.cli", "status", "--json", "--connect", bus, "--robot-id", "demo"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     stdout, _ = proc.communicate(timeout=300)
     reader.join(timeout=5)
     return {
@@ -117,6 +123,7 @@ def demo_run(tmp_path_factory) -> dict:
         "stdout": stdout,
         "stderr": "".join(stderr_lines),
         "query": query,
+        "status": status,
         "bus": bus,
         "record": record,
     }
@@ -148,6 +155,16 @@ def test_live_query_returned_the_latest_estimate(demo_run: dict) -> None:
     latest = json.loads(query.stdout.strip().splitlines()[-1])
     assert latest["algorithm"] == "activevital" and latest["stamp_s"] >= 20.0
     assert {"hr_bpm", "br_bpm", "breath_intervals_s", "range_m"} <= set(latest)
+
+
+def test_status_lists_every_live_service_with_its_counters(demo_run: dict) -> None:
+    status = demo_run["status"]
+    assert status.returncode == 0, status.stderr
+    services = json.loads(status.stdout.strip().splitlines()[-1])
+    expected = {"router", "recorder", "vitals", "controller", "arm", "vision", "camera", "radar_ingest"}
+    assert expected <= set(services), sorted(services)
+    assert all(services[name] and services[name]["state"] == "running" for name in expected)
+    assert services["radar_ingest"]["counters"]["frames"] > 0
 
 
 def test_evaluate_reproduces_the_live_estimates_exactly(demo_run: dict) -> None:

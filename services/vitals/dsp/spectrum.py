@@ -313,3 +313,4 @@ def harmonic_sum(
             continue
         score[band] += np.interp(h * freqs[band], freqs, source) / floor
     return score
+
