@@ -258,7 +258,10 @@ def run_tables(
     duration_s: float = DEFAULT_DURATION_S,
     stats_recordings: int = STATS_RECORDINGS,
 ) -> dict[str, Any]:
-    """Run the tables; returns the JSON object ``activevital bench tables --json`` prints."""
+    """Run the tables; returns the JSON object ``activevital bench tables --json`` prints.
+
+    ``stats_recordings = 0`` skips the statistics table (its rows are then empty).
+    """
     started = time.monotonic()
     n = subjects or DEFAULT_SUBJECTS
     names = algorithms.names()
@@ -310,10 +313,12 @@ def run_tables(
                 }
             )
 
-    stats_subjects = random_scenarios(
-        stats_recordings, seed + 1000, duration_s=STATS_SETTLE_S + STATS_RECORD_S
-    )
-    stats = _pool_map(_stats_task, [(s, STATS_SETTLE_S) for s in stats_subjects], workers, "statistics")
+    stats = []
+    if stats_recordings > 0:
+        stats_subjects = random_scenarios(
+            stats_recordings, seed + 1000, duration_s=STATS_SETTLE_S + STATS_RECORD_S
+        )
+        stats = _pool_map(_stats_task, [(s, STATS_SETTLE_S) for s in stats_subjects], workers, "statistics")
     valid = [s for s in stats if s["valid"] and s["true_hr_bpm"] and s["true_br_bpm"]]
     statistics = {
         "recordings": len(stats),

@@ -7,7 +7,7 @@ import pytest
 
 from activevital.common.errors import ConfigError
 from activevital.services.vitals import algorithms
-from activevital.services.vitals.algorithms.activevital import choose_heart_peak
+from activevital.services.vitals.algorithms.activevital import ActiveVital, choose_heart_peak
 from activevital.services.vitals.algorithms.scattering import subtract_harmonics
 from activevital.services.vitals.algorithms.second_order_de import second_derivative
 from activevital.services.vitals.algorithms.ti import remove_impulses
@@ -94,3 +94,19 @@ def test_harmonic_subtraction_leaves_the_heart_line() -> None:
     # 10 s least-squares fit absorbs of a line 0.1 Hz from the 4th harmonic
     assert np.max(np.abs(residual - heart)) < 0.04
     assert np.dot(residual, heart) / np.dot(heart, heart) > 0.8
+
+
+def test_activevital_finds_a_harmonic_rich_heartbeat_under_a_stronger_lone_line() -> None:
+    """A pulse-like heartbeat (72 bpm, harmonics 2 and 3 as strong as the fundamental in the difference)
+    and a lone line at 0.95 Hz that beats the heart fundamental: the harmonic sum picks 72 bpm where
+    the fundamental-only spectrum (the paper's) picks 57 bpm."""
+    t = np.arange(int(20 * FS)) / FS
+    heart_mm = sum(a * np.cos(2 * np.pi * 1.2 * h * t) for h, a in ((1, 0.05), (2, 0.05), (3, 0.03)))
+    toward_mm = 2.5 * np.cos(2 * np.pi * 0.25 * t) + heart_mm + 0.15 * np.cos(2 * np.pi * 0.95 * t)
+    phase = -toward_mm * 1e-3 * 4 * np.pi / WAVELENGTH
+    phase += 0.01 * np.random.default_rng(2).standard_normal(t.size)
+    params = algorithms.ChainParams()
+    ours = ActiveVital(params=params).estimate(phase, FS, WAVELENGTH)
+    paper = ActiveVital(params=params, heart_harmonics=1).estimate(phase, FS, WAVELENGTH)
+    assert ours.hr_bpm == pytest.approx(72.0, abs=0.5)
+    assert paper.hr_bpm == pytest.approx(57.0, abs=1.0)

@@ -18,6 +18,7 @@ from activevital.services.vitals.dsp.phase import (
 from activevital.services.vitals.dsp.range import range_profile
 from activevital.services.vitals.dsp.spectrum import (
     band_limited_waveform,
+    harmonic_sum,
     magnitude_spectrum,
     parabolic_peak,
     spectral_centroid,
@@ -207,3 +208,20 @@ def test_peak_to_floor_of_a_line_over_a_flat_floor() -> None:
     spectrum = np.ones_like(freqs)
     spectrum[120] = 10.0  # 1.2 Hz
     assert peak_to_floor_db(freqs, spectrum, 0.8, 2.0, 1.2) == pytest.approx(20.0)
+
+
+def test_harmonic_sum_prefers_a_line_with_harmonics_over_a_taller_lone_line() -> None:
+    freqs = np.round(np.arange(0, 1001) * 0.01, 2)
+    spectrum = np.ones_like(freqs)
+    for f, height in ((1.2, 2.0), (2.4, 5.0), (3.6, 3.0), (4.8, 1.0), (0.95, 6.0)):
+        spectrum[np.flatnonzero(np.isclose(freqs, f))] += height
+    score = harmonic_sum(freqs, spectrum, (0.8, 2.0), 4)
+    # every harmonic band's median floor is 1: score(1.2) = 3 + 6 + 4 + 2, score(0.95) = 7 + 1 + 1 + 1
+    assert freqs[np.argmax(score)] == pytest.approx(1.2)
+    assert score[np.isclose(freqs, 1.2)][0] == pytest.approx(15.0)
+    assert score[np.isclose(freqs, 0.95)][0] == pytest.approx(10.0)
+    assert not score[freqs < 0.8].any() and not score[freqs > 2.0].any()
+    fundamental_only = harmonic_sum(freqs, spectrum, (0.8, 2.0), 1)
+    assert freqs[np.argmax(fundamental_only)] == pytest.approx(0.95)
+    with pytest.raises(ValueError, match="harmonics"):
+        harmonic_sum(freqs, spectrum, (0.8, 2.0), 0)

@@ -10,6 +10,7 @@ Drivers: ``sim`` (rendered from the simulated world at the arm's pose), ``realse
 from __future__ import annotations
 
 import threading
+import time
 from pathlib import Path
 from typing import Any, Literal
 
@@ -174,8 +175,10 @@ def _capture_device(
     elif settings.driver == "opencv":
         from activevital.services.vision.cameras.opencv import OpenCvCamera
 
+        # A V4L2 index ("0", "2") or a video file path.
+        source: int | str = int(settings.device) if settings.device.isdigit() else settings.device
         device = OpenCvCamera(
-            settings.device,
+            source,
             depth_dir=settings.depth_dir,
             intrinsics=settings.intrinsics,
             width=settings.width,
@@ -185,12 +188,22 @@ def _capture_device(
     else:
         _capture_replay(ctx, settings, frames, info_box)
         return
+    # A video file is played at its frame rate, as the camera that recorded it delivered it.
+    paced = settings.driver == "opencv" and not getattr(device, "is_device", True)
     with device:
         info_box.append(device.info())
+        wall0: float | None = None
+        stamp0 = 0
         while not ctx.stop.is_set():
             captured = device.read()
             if captured is None:
                 break
+            if paced:
+                if wall0 is None:
+                    wall0, stamp0 = time.monotonic(), captured.stamp_ns
+                delay = wall0 + (captured.stamp_ns - stamp0) / 1e9 - time.monotonic()
+                if delay > 0 and ctx.stop.wait(delay):
+                    break
             frames.put(captured)
 
 

@@ -56,6 +56,8 @@ def main(settings: VisionSettings) -> int:
         source = _keypoint_source(ctx, settings)
         if source is None:
             return
+        # Loading a model takes seconds: until then the service is alive but not yet keeping up.
+        ctx.detail["ready"] = "true"
         info: CameraInfo | None = None
         colors: dict[int, Image] = {}
         depths: dict[int, Image] = {}

@@ -313,4 +313,3 @@ def harmonic_sum(
             continue
         score[band] += np.interp(h * freqs[band], freqs, source) / floor
     return score
-
