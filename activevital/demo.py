@@ -21,12 +21,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from activevital import processes
 from activevital.common import codec
 from activevital.common.bus import BusSettings, session
 from activevital.common.errors import ActiveVitalError, ConfigError
 from activevital.common.keys import Stream
 from activevital.common.messages import ControllerStatus, SimTruth, VitalsEstimate
-from activevital.processes import Proc, free_port, start, stop, wait_alive, wait_port
+from activevital.processes import Proc
 
 ROBOT_ID = "demo"
 ANCHOR_MAX_AGE_S = 0.5
@@ -76,7 +77,7 @@ def run_demo(options: DemoOptions) -> int:
     record.parent.mkdir(parents=True, exist_ok=True)
     log_dir = record.with_suffix("").with_name(record.stem + "-logs")
     log_dir.mkdir(parents=True, exist_ok=True)
-    port = free_port()
+    port = processes.free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     env = dict(os.environ)
     env.update({"ACTIVEVITAL_CONNECT": endpoint, "ACTIVEVITAL_ROBOT_ID": ROBOT_ID, "PYTHONUNBUFFERED": "1"})
@@ -102,9 +103,9 @@ def run_demo(options: DemoOptions) -> int:
     problems: list[str] = []
     live = _Live()
     try:
-        router = start("router", ["router", "--listen", endpoint], env, log_dir)
+        router = processes.start("router", ["router", "--listen", endpoint], env, log_dir)
         procs.append(router)
-        wait_port(port, router, 30.0)
+        processes.wait_port(port, router, 30.0)
         plan = [
             ("recorder", ["record", "-o", str(record)]),
             ("vitals", ["vitals", "--algorithm", options.algorithm]),
@@ -125,10 +126,10 @@ def run_demo(options: DemoOptions) -> int:
             ("camera", ["camera", "--driver", "sim"]),
         ]
         for name, args in plan:
-            services.append(start(name, args, env, log_dir))
+            services.append(processes.start(name, args, env, log_dir))
         procs.extend(services)
         with session(bus) as zs:
-            wait_alive(bus, zs, [n for n, _ in plan], procs, options.start_timeout_s)
+            processes.wait_alive(bus, zs, [n for n, _ in plan], procs, options.start_timeout_s)
             subs = _watch(zs, bus, live)
             radar_args = [
                 "radar-ingest",
@@ -143,10 +144,10 @@ def run_demo(options: DemoOptions) -> int:
                 "--speed",
                 str(options.speed),
             ]
-            radar = start("radar_ingest", radar_args, env, log_dir)
+            radar = processes.start("radar_ingest", radar_args, env, log_dir)
             procs.append(radar)
             services.append(radar)
-            wait_alive(bus, zs, ["radar_ingest"], procs, options.start_timeout_s)
+            processes.wait_alive(bus, zs, ["radar_ingest"], procs, options.start_timeout_s)
             say(
                 f"{'t [s]':>7} {'HR true':>8} {'HR est':>7} {'BR true':>8} {'BR est':>7} {'state':>8} {'incid.':>7}  flags"
             )
@@ -161,8 +162,8 @@ def run_demo(options: DemoOptions) -> int:
             + [p for p in procs if p.name == "recorder"]
             + [p for p in procs if p.name == "router"]
         )
-        problems += stop(order[:-2])
-        problems += stop(order[-2:-1]) + stop(order[-1:])
+        problems += processes.stop(order[:-2])
+        problems += processes.stop(order[-2:-1]) + processes.stop(order[-1:])
 
     summary = _summarise(options, scenario.name, seed, record, problems)
     _print_summary(summary, say)

@@ -35,6 +35,7 @@ from activevital.evaluation.soak import proc_sample
 
 def synthesise(seconds: float, scenario_name: str = "aligned"):
     """(config, list of adc cubes) of ``seconds`` of the simulated radar looking at the scenario's subject."""
+    from activevital.common.messages import vec3
     from activevital.sim.geometry import Pose
     from activevital.sim.radar import RadarSimulator
     from activevital.sim.scenario import load_scenario
@@ -43,7 +44,7 @@ def synthesise(seconds: float, scenario_name: str = "aligned"):
     scenario = load_scenario(scenario_name)
     world = World(scenario)
     radar = RadarSimulator(scenario, world)
-    pose = Pose(tuple(scenario.arm.start_position_m), yaw_rad=np.radians(scenario.arm.start_yaw_deg))
+    pose = Pose(vec3(scenario.arm.start_position_m), yaw_rad=float(np.radians(scenario.arm.start_yaw_deg)))
     period = radar.config.frame_period_s
     cubes = [radar.frame(i, i * period, pose) for i in range(round(seconds / period))]
     return radar.config, cubes
@@ -58,13 +59,13 @@ def run_k(k: int, config, cubes: list[np.ndarray], sensor_s: float, log_dir: Pat
     import zenoh
     from tqdm import tqdm
 
+    from activevital import processes
     from activevital.common import codec
     from activevital.common.bus import BusSettings, get, session
     from activevital.common.keys import key, status_key
     from activevital.common.messages import Header, RadarFrame, Status, VitalsEstimate
-    from activevital.processes import free_port, start, stop, wait_alive, wait_port
 
-    port = free_port()
+    port = processes.free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     env = dict(os.environ)
     env.update({"ACTIVEVITAL_CONNECT": endpoint, "ACTIVEVITAL_ROBOT_ID": "scale", "PYTHONUNBUFFERED": "1"})
@@ -81,13 +82,13 @@ def run_k(k: int, config, cubes: list[np.ndarray], sensor_s: float, log_dir: Pat
     lock = threading.Lock()
     procs = []
     try:
-        router = start(f"router_k{k}", ["router", "--listen", endpoint], env, log_dir)
+        router = processes.start(f"router_k{k}", ["router", "--listen", endpoint], env, log_dir)
         procs.append(router)
-        wait_port(port, router, 30.0)
-        vitals = start(f"vitals_k{k}", ["vitals", "--robots", "*"], env, log_dir)
+        processes.wait_port(port, router, 30.0)
+        vitals = processes.start(f"vitals_k{k}", ["vitals", "--robots", "*"], env, log_dir)
         procs.append(vitals)
         with session(bus) as zs:
-            wait_alive(bus, zs, ["vitals"], procs, 120.0)
+            processes.wait_alive(bus, zs, ["vitals"], procs, 120.0)
 
             def status() -> Status | None:
                 try:
@@ -163,7 +164,7 @@ def run_k(k: int, config, cubes: list[np.ndarray], sensor_s: float, log_dir: Pat
             st = status() or st
             sub.undeclare()
     finally:
-        stop(procs)
+        processes.stop(procs)
     counters = st.counters if st is not None else {}
     with lock:
         got = list(received)

@@ -82,11 +82,11 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
     """Run the soak; returns the report (see the module docstring)."""
     from tqdm import tqdm
 
+    from activevital import processes
     from activevital.common.bus import BusSettings, get, session
     from activevital.common.keys import status_key
     from activevital.common.messages import RadarConfig, SimClock, Status
     from activevital.common.recording import read_recording
-    from activevital.processes import free_port, start, stop, wait_alive, wait_port
 
     duration_s = sim_minutes * 60.0
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -94,7 +94,7 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
     record = out_dir / f"soak-{stamp}.mcap"
     log_dir = out_dir / f"soak-{stamp}-logs"
     log_dir.mkdir(parents=True, exist_ok=True)
-    port = free_port()
+    port = processes.free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     env = dict(os.environ)
     env.update({"ACTIVEVITAL_CONNECT": endpoint, "ACTIVEVITAL_ROBOT_ID": ROBOT_ID, "PYTHONUNBUFFERED": "1"})
@@ -115,13 +115,13 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
     statuses: dict[str, Status] = {}
     problems: list[str] = []
     try:
-        router = start("router", ["router", "--listen", endpoint], env, log_dir)
+        router = processes.start("router", ["router", "--listen", endpoint], env, log_dir)
         procs.append(router)
-        wait_port(port, router, 30.0)
+        processes.wait_port(port, router, 30.0)
         for name, args in plan:
-            procs.append(start(name, args, env, log_dir))
+            procs.append(processes.start(name, args, env, log_dir))
         with session(bus) as zs:
-            wait_alive(bus, zs, [n for n, _ in plan], procs, 120.0)
+            processes.wait_alive(bus, zs, [n for n, _ in plan], procs, 120.0)
             radar_args = [
                 "radar-ingest",
                 "--driver",
@@ -133,9 +133,9 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
                 "--speed",
                 str(speed),
             ]
-            radar = start("radar_ingest", radar_args, env, log_dir)
+            radar = processes.start("radar_ingest", radar_args, env, log_dir)
             procs.append(radar)
-            wait_alive(bus, zs, ["radar_ingest"], procs, 120.0)
+            processes.wait_alive(bus, zs, ["radar_ingest"], procs, 120.0)
             wall0 = time.monotonic()
 
             def status(name: str) -> Status | None:
@@ -196,7 +196,7 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
             + [p for p in procs if p.name == "recorder"]
             + [p for p in procs if p.name == "router"]
         )
-        problems += stop(order[:-2]) + stop(order[-2:-1]) + stop(order[-1:])
+        problems += processes.stop(order[:-2]) + processes.stop(order[-2:-1]) + processes.stop(order[-1:])
 
     # sensor time against the wall: each frame's reception (log_time) against when the sim clock
     # scheduled it (epoch + stamp / speed)
@@ -213,11 +213,11 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
             epoch_ns = message.epoch_wall_ns
             continue
         seqs.append(message.header.seq)
-        stamp = message.header.stamp_ns
-        first = first or (stamp, recorded.log_time_ns)
-        last = (stamp, recorded.log_time_ns)
+        frame_stamp = message.header.stamp_ns
+        first = first or (frame_stamp, recorded.log_time_ns)
+        last = (frame_stamp, recorded.log_time_ns)
         if epoch_ns is not None:
-            lags_s.append((recorded.log_time_ns - epoch_ns - stamp / speed) / 1e9)
+            lags_s.append((recorded.log_time_ns - epoch_ns - frame_stamp / speed) / 1e9)
     unique = sorted(set(seqs))
     published = statuses["radar_ingest"].counters.get("frames", 0) if "radar_ingest" in statuses else None
     vitals_counters = statuses["vitals"].counters if "vitals" in statuses else {}
