@@ -180,7 +180,7 @@ def evaluate(
     true_bi, est_bi = match_intervals(true_peaks, estimated, match_fraction=match_fraction)
     if bi_max_intervals is not None:
         true_bi, est_bi = true_bi[:bi_max_intervals], est_bi[:bi_max_intervals]
-    result: dict[str, float | int | None] = {}
+    result: dict[str, Any] = {}
     result.update(error_stats(est_bi - true_bi, "bi", "s"))
     result["bi_intervals"] = int(true_bi.size)
     result.update(error_stats(hr_errors, "hr", "bpm"))

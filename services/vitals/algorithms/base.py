@@ -105,7 +105,10 @@ class Algorithm(Protocol):
       bin), for multi-bin methods.
     """
 
-    name: str
+    @property
+    def name(self) -> str:
+        """The algorithm's name, as ``names()`` lists it."""
+        ...
 
     def estimate(
         self,
