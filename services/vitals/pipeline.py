@@ -251,6 +251,9 @@ class VitalsPipeline:
             switch_ratio=self.settings.bin_switch_ratio, switch_checks=self.settings.bin_switch_checks
         )
         self._ring: _FrameRing | None = None
+        self._last_stamp: int | None = None
+        self._first_stamp: int | None = None
+        self._gap_run = 0
         self._seq = 0
         self._reset_state(time_jump=False)
 
@@ -395,8 +398,8 @@ class VitalsPipeline:
         if self._ring is not None:
             self._ring.clear()
         self._tracker.reset()
-        self._last_stamp: int | None = None
-        self._first_stamp: int | None = None
+        self._last_stamp = None
+        self._first_stamp = None
         self._next_check = 0
         self._next_end = 0
         self._last_end: int | None = None
@@ -434,6 +437,7 @@ class VitalsPipeline:
 
     def _run_checks_until(self, stamp: int) -> None:
         ring = self._ring
+        assert ring is not None, "set_config() comes before frames"
         while self._next_check <= stamp:
             check = self._next_check
             span = ring.span(check - self._score_ns, check)
@@ -472,6 +476,7 @@ class VitalsPipeline:
 
     def _window(self, begin_ns: int, end_ns: int) -> tuple[VitalsEstimate, VitalsWaveform] | None:
         ring = self._ring
+        assert ring is not None, "set_config() comes before frames"
         span = ring.span(begin_ns, end_ns)
         count = span.stop - span.start
         chest_bin = self._tracker.bin
