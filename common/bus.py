@@ -29,6 +29,8 @@ log = logging.getLogger(__name__)
 
 DEFAULT_PORT = 7447
 DEFAULT_ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
+ZENOH_DEFAULT_WAIT_BEFORE_CLOSE_US = 5_000_000
+WAIT_BEFORE_CLOSE_US = 60_000_000
 
 M = TypeVar("M", bound=Message)
 
@@ -109,6 +111,12 @@ def zenoh_config(settings: BusSettings):  # -> zenoh.Config
         "connect/endpoints", json.dumps(settings.connect if settings.mode != "router" else [])
     )
     config.insert_json5("listen/endpoints", json.dumps(settings.listen))
+    # A measurement publisher blocks rather than drop (CongestionControl.BLOCK); Zenoh closes a link
+    # that stays blocked longer than this (default 5 s), losing what was queued. A loaded robot
+    # computer can stall that long, so wait up to a minute unless a config file chose a value.
+    block = "transport/link/tx/queue/congestion_control/block/wait_before_close"
+    if json.loads(config.get_json(block)) == ZENOH_DEFAULT_WAIT_BEFORE_CLOSE_US:
+        config.insert_json5(block, json.dumps(WAIT_BEFORE_CLOSE_US))
     if settings.mode == "client":
         # Keep retrying the router forever instead of failing at start: systemd may start us first.
         config.insert_json5("connect/timeout_ms", json.dumps({"client": -1}))

@@ -70,7 +70,8 @@ def run_bench(
     elif what == "align":
         from activevital.evaluation.alignment import main as align_main
 
-        align_main([*(["--starts", str(subjects)] if subjects else []), "--seed", str(seed), *rest])
+        # Arguments of the alignment benchmark: [n_starts [seed [paradigm]]].
+        align_main([str(subjects or 20), str(seed), *rest])
     elif what == "tables":
         from activevital.evaluation.tables import run_tables
 
