@@ -525,12 +525,6 @@ class Controller:
         current = np.asarray(arm.position_m, dtype=float)
         gain = s.step_gain
 
-        yaw = arm.yaw_rad + gain * (evaluation.desired_yaw_rad - arm.yaw_rad)
-        yaw, yaw_rate = safety.clip_angle_step(arm.yaw_rad, yaw, s.max_yaw_rate_rad_s * period)
-        pitch = arm.pitch_rad + gain * (evaluation.desired_pitch_rad - arm.pitch_rad)
-        pitch, pitch_rate = safety.clip_angle_step(arm.pitch_rad, pitch, s.max_pitch_rate_rad_s * period)
-        clipped += [safety.CLIP_YAW_RATE] * yaw_rate + [safety.CLIP_PITCH_RATE] * pitch_rate
-
         target = current + gain * (evaluation.desired_position - current)
         target, in_box = safety.clip_to_workspace(target, s.workspace)
         back_off = -law.boresight(arm.yaw_rad, arm.pitch_rad)
@@ -549,6 +543,22 @@ class Controller:
             + [safety.CLIP_STANDOFF] * standoff
             + [safety.CLIP_STEP] * stepped
         )
+        if s.paradigm == "active" and s.orientation == "normal":
+            # Look at the chest from where the mount is going: the chest stays in view during the
+            # orbit (turning first would swing the camera off the person), and at the end of the
+            # orbit this is the view along the reversed normal, since the orbit ends on the sphere
+            # of radius D_ref around the chest along that view.
+            wanted_yaw, wanted_pitch = law.yaw_pitch_of(evaluation.chest_point_base - target)
+            wanted_yaw, _ = safety.clip_angle_range(wanted_yaw, s.yaw_range_rad)
+            wanted_pitch, _ = safety.clip_angle_range(wanted_pitch, s.pitch_range_rad)
+        else:
+            wanted_yaw, wanted_pitch = evaluation.desired_yaw_rad, evaluation.desired_pitch_rad
+        yaw = arm.yaw_rad + gain * math.remainder(wanted_yaw - arm.yaw_rad, math.tau)
+        yaw, yaw_rate = safety.clip_angle_step(arm.yaw_rad, yaw, s.max_yaw_rate_rad_s * period)
+        pitch = arm.pitch_rad + gain * (wanted_pitch - arm.pitch_rad)
+        pitch, pitch_rate = safety.clip_angle_step(arm.pitch_rad, pitch, s.max_pitch_rate_rad_s * period)
+        clipped += [safety.CLIP_YAW_RATE] * yaw_rate + [safety.CLIP_PITCH_RATE] * pitch_rate
+
         distance = float(np.linalg.norm(target - current))
         remaining = float(np.linalg.norm(evaluation.desired_position - current))
         separation = min(
