@@ -7,7 +7,11 @@ import pytest
 
 from activevital.common.errors import ConfigError
 from activevital.services.vitals import algorithms
-from activevital.services.vitals.algorithms.activevital import ActiveVital, choose_heart_peak
+from activevital.services.vitals.algorithms.activevital import (
+    ActiveVital,
+    choose_heart_peak,
+    on_breath_harmonic,
+)
 from activevital.services.vitals.algorithms.scattering import subtract_harmonics
 from activevital.services.vitals.algorithms.second_order_de import second_derivative
 from activevital.services.vitals.algorithms.ti import remove_impulses
@@ -54,14 +58,31 @@ def test_activevital_is_precise_and_repairs_an_unwrap_slip() -> None:
     np.testing.assert_allclose(np.diff(result.breath_peak_times_s), 4.0, atol=0.05)
 
 
-def test_harmonic_aware_pick_skips_a_respiration_harmonic() -> None:
-    freqs = np.linspace(0, 3, 3001)
-    spectrum = np.exp(-((freqs - 1.25) ** 2) / (2 * 0.02**2)) + 0.6 * np.exp(
-        -((freqs - 1.1) ** 2) / (2 * 0.02**2)
-    )
-    # 1.25 Hz = 5 x 0.25 Hz: a respiration harmonic; the heart is the 1.1 Hz line
-    assert freqs[choose_heart_peak(freqs, spectrum, (0.8, 2.0), 0.25)] == pytest.approx(1.1)
-    assert freqs[choose_heart_peak(freqs, spectrum, (0.8, 2.0), None)] == pytest.approx(1.25)
+def test_heart_pick_moves_from_a_subharmonic_to_its_double() -> None:
+    freqs = np.round(np.arange(0, 1001) * 0.01, 2)
+    terms = np.ones((4, freqs.size))
+    terms[:, (freqs < 0.8) | (freqs > 2.0)] = 0.0
+    # heart at 1.7 Hz: a1 = 4, a2 = 3 there; the 0.85 Hz candidate reads them as its 2nd and 4th terms
+    # plus a respiration line (3.0) as its fundamental: score(0.85) = 3 + 4 + 1 + 3 = 11 > score(1.7) = 9
+    at = {f: int(np.flatnonzero(np.isclose(freqs, f))[0]) for f in (0.85, 1.7)}
+    terms[:, at[0.85]] = (3.0, 4.0, 1.0, 3.0)
+    terms[:, at[1.7]] = (4.0, 3.0, 1.0, 1.0)
+    for row in terms:  # give both candidates a peak shape
+        row[at[0.85] - 1] = row[at[0.85] + 1] = row[at[1.7] - 1] = row[at[1.7] + 1] = 0.5
+    assert freqs[choose_heart_peak(freqs, terms, (0.8, 2.0), subharmonic_ratio=10.0)] == pytest.approx(0.85)
+    # even 4 + 3 = 7 > 1.5 x odd (3 + 1 = 4): the double wins
+    assert freqs[choose_heart_peak(freqs, terms, (0.8, 2.0), subharmonic_ratio=1.5)] == pytest.approx(1.7)
+    # a band ending below 1.7 Hz leaves the subharmonic alone
+    assert freqs[choose_heart_peak(freqs, terms, (0.8, 1.6), subharmonic_ratio=1.5)] == pytest.approx(0.85)
+
+
+def test_on_breath_harmonic_counts_low_orders_only() -> None:
+    assert on_breath_harmonic(0.55, 0.25)  # 2 x 0.25 = 0.5, 0.05 Hz away
+    assert on_breath_harmonic(0.80, 0.25)  # 3 x 0.25
+    assert not on_breath_harmonic(0.62, 0.25)  # 0.12 Hz from 0.5 and 0.13 Hz from 0.75
+    assert not on_breath_harmonic(1.0, 0.25)  # order 4
+    assert not on_breath_harmonic(0.25, 0.25)  # the respiration line itself
+    assert not on_breath_harmonic(0.5, None)
 
 
 def test_second_derivative_of_a_parabola_and_a_sinusoid() -> None:

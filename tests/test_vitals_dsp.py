@@ -19,6 +19,7 @@ from activevital.services.vitals.dsp.range import range_profile
 from activevital.services.vitals.dsp.spectrum import (
     band_limited_waveform,
     harmonic_sum,
+    harmonic_terms,
     magnitude_spectrum,
     parabolic_peak,
     spectral_centroid,
@@ -221,6 +222,9 @@ def test_harmonic_sum_prefers_a_line_with_harmonics_over_a_taller_lone_line() ->
     assert score[np.isclose(freqs, 1.2)][0] == pytest.approx(15.0)
     assert score[np.isclose(freqs, 0.95)][0] == pytest.approx(10.0)
     assert not score[freqs < 0.8].any() and not score[freqs > 2.0].any()
+    terms = harmonic_terms(freqs, spectrum, (0.8, 2.0), 4)
+    np.testing.assert_allclose(terms[:, np.isclose(freqs, 1.2)][:, 0], [3.0, 6.0, 4.0, 2.0])
+    np.testing.assert_allclose(terms.sum(axis=0), score)
     fundamental_only = harmonic_sum(freqs, spectrum, (0.8, 2.0), 1)
     assert freqs[np.argmax(fundamental_only)] == pytest.approx(0.95)
     with pytest.raises(ValueError, match="harmonics"):

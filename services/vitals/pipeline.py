@@ -67,7 +67,7 @@ class VitalsSettings(BaseModel):
         default=True, description="[-] remove static in-bin clutter by a circle fit before arg (ours)"
     )
     harmonic_aware: bool = Field(
-        default=True, description="[-] heart peak that is a respiration harmonic loses (ours)"
+        default=True, description="[-] a heart line on the 2nd/3rd respiration harmonic is invalid (ours)"
     )
     resp_band_hz: tuple[float, float] = Field(default=(0.1, 0.6), description="[Hz] respiration band")
     heart_band_hz: tuple[float, float] = Field(default=(0.8, 2.0), description="[Hz] cardiac band")

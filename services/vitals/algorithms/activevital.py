@@ -12,7 +12,7 @@ from ..dsp.spectrum import (
     band_limited_waveform,
     fir_band_response,
     gaussian_smooth,
-    harmonic_sum,
+    harmonic_terms,
     magnitude_spectrum,
     spectral_centroid,
     spectral_peaks,
@@ -20,7 +20,7 @@ from ..dsp.spectrum import (
 from ..quality import peak_to_floor_db
 from .base import AlgorithmResult, ChainParams, band_within_nyquist, breath_branch, check_inputs
 
-__all__ = ["ActiveVital", "choose_heart_peak", "scaled_taps"]
+__all__ = ["ActiveVital", "choose_heart_peak", "on_breath_harmonic", "scaled_taps"]
 
 
 def scaled_taps(taps_at_20hz: int, fs_hz: float) -> int:
@@ -31,39 +31,51 @@ def scaled_taps(taps_at_20hz: int, fs_hz: float) -> int:
 
 def choose_heart_peak(
     freqs: np.ndarray,
-    spectrum: np.ndarray,
+    terms: np.ndarray,
     band_hz: tuple[float, float],
-    breath_hz: float | None,
     *,
-    tolerance_hz: float = 0.03,
-    keep_ratio: float = 0.3,
-    max_harmonic: int = 12,
+    subharmonic_ratio: float = 2.0,
+    search_hz: float = 0.05,
 ) -> int | None:
-    """Index of the heart line: the band maximum unless it is a respiration harmonic [A].
+    """Index of the heart line: the harmonic-sum maximum, moved to its double when it is a subharmonic [A].
 
-    When the highest peak lies within ``tolerance_hz`` of ``k * breath_hz`` (k >= 2) and another peak,
-    not on a harmonic, reaches ``keep_ratio`` of its height, that peak is taken instead: a respiration
-    harmonic is the commonest wrong pick (dsp-and-sim.md section 4).
+    ``terms`` are the floor-normalised harmonic terms (:func:`~..dsp.spectrum.harmonic_terms`, shape
+    (H, F)). A candidate ``f`` at half the true rate collects the true lines on its even harmonics
+    (``2f, 4f``) while its odd ones (``f, 3f``) sit on the floor or on an unrelated (respiration) line;
+    so when ``2f`` is still in the band and the even terms exceed ``subharmonic_ratio`` times the odd
+    ones, the highest score peak within ``2f ± search_hz`` is taken instead. With H = 1 nothing moves.
     """
-    candidates = spectral_peaks(freqs, spectrum, *band_hz)
+    if terms.ndim != 2 or terms.shape[1] != freqs.size:
+        raise ValueError(f"terms must have shape (H, {freqs.size}), got {terms.shape}")
+    score = terms.sum(axis=0)
+    candidates = spectral_peaks(freqs, score, *band_hz)
     if candidates.size == 0:
         return None
     top = int(candidates[0])
-    if breath_hz is None or breath_hz <= 0:
+    double_hz = 2.0 * float(freqs[top])
+    if double_hz > band_hz[1]:
         return top
-
-    def on_harmonic(index: int) -> bool:
-        order = round(freqs[index] / breath_hz)
-        return 2 <= order <= max_harmonic and abs(freqs[index] - order * breath_hz) <= tolerance_hz
-
-    if not on_harmonic(top):
+    odd, even = float(terms[0::2, top].sum()), float(terms[1::2, top].sum())
+    if not even > subharmonic_ratio * odd:
         return top
-    for index in candidates[1:]:
-        if spectrum[index] < keep_ratio * spectrum[top]:
-            break
-        if not on_harmonic(int(index)):
-            return int(index)
-    return top
+    near = spectral_peaks(freqs, score, double_hz - search_hz, min(band_hz[1], double_hz + search_hz))
+    return int(near[0]) if near.size else top
+
+
+def on_breath_harmonic(
+    freq_hz: float, breath_hz: float | None, *, max_order: int = 3, tolerance_hz: float = 0.08
+) -> bool:
+    """Whether ``freq_hz`` lies within ``tolerance_hz`` of ``k * breath_hz`` for ``2 <= k <= max_order`` [A].
+
+    Only low orders count: they are the strong respiration lines in the cardiac band, and a heart-like
+    harmonic comb on them (``h k f_br`` are respiration harmonics too) is what a window without any
+    heartbeat shows. Higher orders are weak and, for slow breathing, so dense that most of the band
+    would be within the tolerance of one. None or a non-positive ``breath_hz`` gives False.
+    """
+    if breath_hz is None or not breath_hz > 0:
+        return False
+    order = round(freq_hz / breath_hz)
+    return 2 <= order <= max_order and abs(freq_hz - order * breath_hz) <= tolerance_hz
 
 
 @dataclass(frozen=True)
@@ -82,12 +94,26 @@ class ActiveVital:
        fundamental, while the respiration's own harmonics (smeared by breath-to-breath variability)
        are the strongest lines in 0.8-2.0 Hz. The heart line is therefore scored by the harmonic sum
        of ``heart_harmonics`` harmonics, each normalised by its own band's floor
-       (:func:`~..dsp.spectrum.harmonic_sum`) [A]; with 4 harmonics a noise-only window exceeds the
-       8 dB quality gate in about 1 % of cases (95th percentile 7.5 dB) [V].
+       (:func:`~..dsp.spectrum.harmonic_terms`), and a pick at half the heart rate (a heart above
+       ~1.6 Hz puts its half in the band) is moved to its double when its even harmonics outweigh
+       its odd ones ``subharmonic_ratio`` times (:func:`choose_heart_peak`) [A].
     7. HR = 60 x energy-weighted centroid of the score [P]; the centroid mode is a parameter
        (``local``, ±0.1 Hz around the chosen peak, is the default because the literal full-band
-       centroid is pulled to the band centre) and the peak is chosen harmonic-aware (a respiration
-       harmonic loses to a nearby non-harmonic line) [A].
+       centroid is pulled to the band centre) [A].
+       Quality: peak-to-floor of the score at the line [dB]. With ``params.harmonic_aware``, a line
+       within ``breath_tolerance_hz`` of the 2nd or 3rd harmonic of the window's own respiration
+       line gets no quality (so ``hr_valid`` is false) and the flag ``breath_harmonic``
+       (:func:`on_breath_harmonic`). Moving such picks to another peak instead, for orders up to
+       12 at ±0.03 Hz, was the previous rule: for slow breathing a third of the band lies that close
+       to some harmonic, and it turned correct heart lines into wrong ones [V].
+       The 8 dB gate (pipeline ``hr_min_quality_db``), measured on 60 s simulated recordings at the
+       default SNR (seeds 7 and 11, 12 subjects with heart, 200 static / 180 active trusted windows;
+       seed 13, 3 subjects with the heart motion set to zero, 116 windows) [V]: windows with a heart
+       whose line is right (within 5 bpm) pass in 94 % (static) / 90 % (active); wrong lines in them
+       pass 0 times at 8 dB but 5 times at 7 dB; breathing-only windows pass 13 % at 8 dB with the
+       breath-harmonic rule (37 % without it: their lines are respiration harmonics at 50-58 bpm whose
+       own harmonics are respiration harmonics too, which no peak-to-floor statistic separates from a
+       weak heart in a 20 s window). 8 dB is the knee of that trade-off.
     8. Respiration: ``Δφ`` integrated back to displacement (cumsum), band-passed 0.1–0.6 Hz in the
        frequency domain, breath peaks by ``find_peaks`` (distance 0.6 / f_r, prominence 0.3 IQR,
        parabolic refinement) [A]; ``BR = 60 (K-1) / (t_K - t_1)`` [P].
@@ -98,6 +124,12 @@ class ActiveVital:
     heart_harmonics: int = 4
     """[-] heart harmonics summed, each over its own band's floor, in the heart-line score; 1 is the
     paper's fundamental-only spectrum [A]"""
+    subharmonic_ratio: float = 2.0
+    """[-] even-over-odd harmonic evidence above which a pick moves to its double [A, V]"""
+    breath_max_order: int = 3
+    """[-] highest respiration harmonic order that invalidates a heart line on it [A, V]"""
+    breath_tolerance_hz: float = 0.08
+    """[Hz] distance to a respiration harmonic that counts as on it [A, V]"""
 
     def estimate(
         self,
@@ -131,27 +163,21 @@ class ActiveVital:
             fs_hz, *heart_band, scaled_taps(p.heart_fir_taps, fs_hz), freqs.size * 2 - 2
         )
         heart_spectrum = gaussian_smooth(response * spectrum, freqs[1] - freqs[0], p.gaussian_sigma_hz)
-        if self.heart_harmonics > 1:
-            heart_spectrum = harmonic_sum(
-                freqs,
-                gaussian_smooth(spectrum, freqs[1] - freqs[0], p.gaussian_sigma_hz),
-                heart_band,
-                self.heart_harmonics,
-                fundamental=heart_spectrum,
-            )
-        peak = choose_heart_peak(
+        terms = harmonic_terms(
             freqs,
-            heart_spectrum,
+            gaussian_smooth(spectrum, freqs[1] - freqs[0], p.gaussian_sigma_hz),
             heart_band,
-            breath_hz if p.harmonic_aware else None,
-            tolerance_hz=p.harmonic_tolerance_hz,
-            keep_ratio=p.harmonic_keep_ratio,
+            self.heart_harmonics,
+            fundamental=heart_spectrum,
         )
+        heart_score = terms.sum(axis=0)
+        peak = choose_heart_peak(freqs, terms, heart_band, subharmonic_ratio=self.subharmonic_ratio)
         hr = hr_quality = None
+        flags: list[str] = []
         if peak is not None:
             heart_hz = spectral_centroid(
                 freqs,
-                heart_spectrum,
+                heart_score,
                 *heart_band,
                 mode=p.centroid_mode,
                 peak_index=peak,
@@ -160,7 +186,15 @@ class ActiveVital:
             if heart_hz is not None:
                 hr = 60.0 * heart_hz
                 hr_quality = peak_to_floor_db(
-                    freqs, heart_spectrum, *heart_band, float(freqs[peak]), exclude_hz=p.quality_exclude_hz
+                    freqs, heart_score, *heart_band, float(freqs[peak]), exclude_hz=p.quality_exclude_hz
                 )
+                if p.harmonic_aware and on_breath_harmonic(
+                    float(freqs[peak]),
+                    breath_hz,
+                    max_order=self.breath_max_order,
+                    tolerance_hz=self.breath_tolerance_hz,
+                ):
+                    hr_quality = None
+                    flags.append("breath_harmonic")
         heart_mm = band_limited_waveform(toward_m, fs_hz, *heart_band) * 1e3
-        return AlgorithmResult(hr, br, peaks, hr_quality, br_quality, breath_mm, heart_mm)
+        return AlgorithmResult(hr, br, peaks, hr_quality, br_quality, breath_mm, heart_mm, flags)

@@ -15,6 +15,7 @@ __all__ = [
     "fir_band_response",
     "gaussian_smooth",
     "harmonic_sum",
+    "harmonic_terms",
     "magnitude_spectrum",
     "parabolic_peak",
     "spectral_centroid",
@@ -260,7 +261,7 @@ def spectral_centroid(
     return float((freqs * weights).sum() / total)
 
 
-def harmonic_sum(
+def harmonic_terms(
     freqs: np.ndarray,
     spectrum: np.ndarray,
     band_hz: tuple[float, float],
@@ -268,7 +269,7 @@ def harmonic_sum(
     *,
     fundamental: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Harmonic-sum score of candidate fundamentals: ``sum_h S(h f) / floor_h`` [A].
+    """Floor-normalised harmonic terms ``S(h f) / floor_h`` of candidate fundamentals ``f`` [A].
 
     Parameters
     ----------
@@ -279,20 +280,19 @@ def harmonic_sum(
     band_hz : tuple of float
         [Hz] band of the candidate fundamentals.
     harmonics : int
-        Harmonics summed, >= 1.
+        Harmonics H, >= 1.
     fundamental : numpy.ndarray, optional
         Replaces ``spectrum`` for the first term (e.g. the band-passed spectrum), shape (F,).
 
     Returns
     -------
     numpy.ndarray
-        [-] shape (F,), zero outside ``band_hz``.
+        [-] shape (H, F); row ``h - 1`` is harmonic h, zero outside ``band_hz``.
 
-    Each harmonic h is read from ``spectrum`` at ``h f`` and divided by the median of ``spectrum`` over
-    its own band ``h * band_hz`` (the first difference raises the noise floor with frequency, so raw
-    magnitudes would let the highest harmonic dominate). Harmonics above the grid are skipped. The
-    result is non-zero only inside ``band_hz``; ``fundamental`` replaces the first term (e.g. the
-    band-passed spectrum).
+    Harmonic h is read from ``spectrum`` at ``h f`` and divided by the median of ``spectrum`` over its
+    own band ``h * band_hz`` (the first difference raises the noise floor with frequency, so raw
+    magnitudes would let the highest harmonic dominate): a term near 1 is the floor, i.e. no evidence.
+    Rows of harmonics above the grid, or whose band floor is zero, stay zero.
     """
     if freqs.shape != spectrum.shape or freqs.ndim != 1:
         raise ValueError("freqs and spectrum must be 1-D and of the same shape")
@@ -302,7 +302,7 @@ def harmonic_sum(
         raise ValueError(f"harmonics must be >= 1, got {harmonics}")
     low, high = band_hz
     band = (freqs >= low) & (freqs <= high)
-    score = np.zeros_like(spectrum)
+    terms = np.zeros((harmonics, freqs.size))
     for h in range(1, harmonics + 1):
         if h * high > freqs[-1]:
             break
@@ -311,5 +311,20 @@ def harmonic_sum(
         floor = float(np.median(source[inside]))
         if not floor > 0:
             continue
-        score[band] += np.interp(h * freqs[band], freqs, source) / floor
-    return score
+        terms[h - 1, band] = np.interp(h * freqs[band], freqs, source) / floor
+    return terms
+
+
+def harmonic_sum(
+    freqs: np.ndarray,
+    spectrum: np.ndarray,
+    band_hz: tuple[float, float],
+    harmonics: int,
+    *,
+    fundamental: np.ndarray | None = None,
+) -> np.ndarray:
+    """Harmonic-sum score of candidate fundamentals: ``sum_h S(h f) / floor_h`` [A], shape (F,).
+
+    The sum over h of :func:`harmonic_terms` (same parameters); zero outside ``band_hz``.
+    """
+    return harmonic_terms(freqs, spectrum, band_hz, harmonics, fundamental=fundamental).sum(axis=0)
