@@ -79,11 +79,11 @@ def run_bench(
     elif what == "soak":
         from activevital.evaluation.soak import main as soak_main
 
-        _emit(soak_main(rest), json_output)
+        soak_main(rest)  # prints its one JSON object itself
     elif what == "scaling":
         from activevital.evaluation.scaling import main as scaling_main
 
-        _emit(scaling_main(rest), json_output)
+        scaling_main(rest)  # prints its one JSON object itself
     else:
         raise ConfigError(f"unknown benchmark {what!r}")
     return 0
