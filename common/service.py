@@ -60,6 +60,17 @@ class ServiceContext:
         self._declared.append(pub)
         return pub
 
+    def track(self, declared: Any) -> Any:
+        """Undeclare ``declared`` (a raw Zenoh publisher, subscriber or queryable) when the service
+        stops, before its session closes; returns it."""
+        self._declared.append(declared)
+        return declared
+
+    def untrack(self, declared: Any) -> None:
+        """Undeclare ``declared`` now instead of at stop."""
+        self._declared.remove(declared)
+        declared.undeclare()
+
     def subscribe(self, stream: Stream | str, cls: type[Message], key_expr: str | None = None) -> None:
         """Deliver every valid ``cls`` sample of ``stream`` to the inbox (see :meth:`poll`)."""
         tag = stream.value if isinstance(stream, Stream) else stream
@@ -73,9 +84,12 @@ class ServiceContext:
 
         self._declared.append(subscribe(self.session, full_key, cls, deliver, self.rejects))
 
-    def queryable(self, stream: Stream | str, answer: Callable[[str], list[Message]]) -> None:
-        """Answer queries on ``stream`` with ``answer(parameters)``; errors become error replies."""
-        full_key = self.bus.key(stream)
+    def queryable(
+        self, stream: Stream | str, answer: Callable[[str], list[Message]], full_key: str | None = None
+    ) -> None:
+        """Answer queries on ``stream`` (or ``full_key``) with ``answer(parameters)``; an exception
+        becomes an error reply and is counted, and the service goes on."""
+        full_key = full_key or self.bus.key(stream)
 
         def handler(query) -> None:
             try:
@@ -155,9 +169,7 @@ def run_service(name: str, bus: BusSettings, body: Callable[[ServiceContext], No
         def answer_status(_: str) -> list[Message]:
             return [ctx.status(time.time_ns())]
 
-        ctx._declared.append(
-            zsession.declare_queryable(status_key(bus.robot_id, name), _status_handler(ctx, answer_status))
-        )
+        ctx.queryable(f"{name}/status", answer_status, full_key=status_key(bus.robot_id, name))
         ctx.state = "running"
         log.info("%s running as %s on %s", name, bus.mode, bus.connect or bus.listen)
         body(ctx)
@@ -176,16 +188,3 @@ def run_service(name: str, bus: BusSettings, body: Callable[[ServiceContext], No
                 log.debug("liveliness token already gone", exc_info=True)
         zsession.close()
         log.info("%s stopped", name)
-
-
-def _status_handler(ctx: ServiceContext, answer: Callable[[str], list[Message]]):
-    full_key = status_key(ctx.bus.robot_id, ctx.name)
-
-    def handler(query) -> None:
-        try:
-            for message in answer(str(query.parameters)):
-                query.reply(full_key, codec.encode(message))
-        except Exception as exc:
-            query.reply_err(str(exc))
-
-    return handler

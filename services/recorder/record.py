@@ -92,7 +92,7 @@ def main(settings: RecorderSettings) -> int:
         started = time.monotonic()
         with RecordingWriter(settings.output, chunk_bytes=settings.chunk_bytes) as writer:
             sub = ctx.session.declare_subscriber(expression, on_sample)
-            ctx._declared.append(sub)
+            ctx.track(sub)
             last_flush = time.monotonic()
             while not ctx.stop.is_set():
                 ctx.stop.wait(0.02)
@@ -102,8 +102,7 @@ def main(settings: RecorderSettings) -> int:
                     last_flush = time.monotonic()
                 if settings.duration_s is not None and time.monotonic() - started >= settings.duration_s:
                     break
-            sub.undeclare()
-            ctx._declared.remove(sub)
+            ctx.untrack(sub)
             _drain(ctx, writer, inbox, own)
 
     return run_service("recorder", settings.bus, body)

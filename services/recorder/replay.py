@@ -71,7 +71,7 @@ def main(settings: ReplaySettings) -> int:
                         reliability=zenoh.Reliability.RELIABLE,
                     )
                     publishers[out_key] = pub
-                    ctx._declared.append(pub)
+                    ctx.track(pub)
                 pub.put(recorded.payload)  # type: ignore[attr-defined]
                 ctx.count("published")
             if not settings.loop:

@@ -132,7 +132,7 @@ def _capture_sim(
         except DecodeError as exc:
             ctx.rejects.reject(str(sample.key_expr), exc)
 
-    ctx._declared.append(ctx.session.declare_subscriber(ctx.bus.key(Stream.ARM_STATE), on_state))
+    ctx.track(ctx.session.declare_subscriber(ctx.bus.key(Stream.ARM_STATE), on_state))
     clock = wait_for_clock(ctx)
     if clock is None:
         return

@@ -70,7 +70,8 @@ class _Stream:
         self.configured = False
         self.estimates = Publisher(ctx.session, key(robot, Stream.VITALS_ESTIMATE), VitalsEstimate)
         self.waveforms = Publisher(ctx.session, key(robot, Stream.VITALS_WAVEFORM), VitalsWaveform)
-        ctx._declared += [self.estimates, self.waveforms]
+        ctx.track(self.estimates)
+        ctx.track(self.waveforms)
 
 
 def main(settings: VitalsServiceSettings) -> int:

@@ -44,7 +44,7 @@ def main(settings: Ros2ArmSettings) -> int:
 
     def body(ctx: ServiceContext) -> None:
         target = ctx.session.declare_publisher(ctx.bus.key(TARGET_POSE_STREAM))
-        ctx._declared.append(target)
+        ctx.track(target)
         arm = Ros2BridgeArm(
             target.put, command_max_age_s=settings.max_command_age_s, frame_id=settings.frame_id
         )
@@ -57,7 +57,7 @@ def main(settings: Ros2ArmSettings) -> int:
             raw.append((str(sample.key_expr), sample.payload.to_bytes()))
 
         for stream in (ARM_POSE_STREAM, ARM_TWIST_STREAM):
-            ctx._declared.append(ctx.session.declare_subscriber(ctx.bus.key(stream), on_raw))
+            ctx.track(ctx.session.declare_subscriber(ctx.bus.key(stream), on_raw))
         pose_key = ctx.bus.key(ARM_POSE_STREAM)
         ctx.detail["target_key"] = ctx.bus.key(TARGET_POSE_STREAM)
         while not ctx.stop.is_set():
