@@ -70,8 +70,9 @@ def test_commands_become_cdr_target_poses_and_cdr_poses_become_arm_state(
             commands.put(m.ArmCommand(header=m.Header(stamp_ns=1, seq=10**12), position_m=(9.0, 9.0, 9.0)))
             s.put(bus.key(ARM_POSE_STREAM), b"\x00\x01 not cdr")
             arm_stack_reports()
+            # The driver reports its refusals with the next arm state, so keep the arm stack reporting.
             wait_for(
-                lambda: states[-1].rejected_commands >= 1 and arm_stack_reports(),
+                lambda: arm_stack_reports() and states[-1].rejected_commands >= 1,
                 20.0,
                 "the stale command refused",
             )

@@ -97,7 +97,10 @@ class VitalsSettings(BaseModel):
     neighbour_bins: int = Field(
         default=2, ge=0, le=8, description="[bins] K of the j* +- K bins given to multi-bin methods"
     )
-    hr_min_quality_db: float = Field(default=8.0, description="[dB] heart peak-to-floor needed for hr_valid")
+    hr_min_quality_db: float = Field(
+        default=7.5,
+        description="[dB] heart peak-to-floor needed for hr_valid; calibration in algorithms/activevital.py [V]",
+    )
     br_min_quality_db: float = Field(
         default=6.0, description="[dB] respiration peak-to-floor needed for br_valid"
     )

@@ -106,14 +106,24 @@ class ActiveVital:
        (:func:`on_breath_harmonic`). Moving such picks to another peak instead, for orders up to
        12 at ±0.03 Hz, was the previous rule: for slow breathing a third of the band lies that close
        to some harmonic, and it turned correct heart lines into wrong ones [V].
-       The 8 dB gate (pipeline ``hr_min_quality_db``), measured on 60 s simulated recordings at the
-       default SNR (seeds 7 and 11, 12 subjects with heart, 200 static / 180 active trusted windows;
-       seed 13, 3 subjects with the heart motion set to zero, 116 windows) [V]: windows with a heart
-       whose line is right (within 5 bpm) pass in 94 % (static) / 90 % (active); wrong lines in them
-       pass 0 times at 8 dB but 5 times at 7 dB; breathing-only windows pass 13 % at 8 dB with the
-       breath-harmonic rule (37 % without it: their lines are respiration harmonics at 50-58 bpm whose
-       own harmonics are respiration harmonics too, which no peak-to-floor statistic separates from a
-       weak heart in a 20 s window). 8 dB is the knee of that trade-off.
+       The 7.5 dB gate (pipeline ``hr_min_quality_db``) was chosen on 60 s simulated recordings at the
+       simulator's default SNR [V]: seeds 7 and 11 (subjects 0-5 of each, 60-107 bpm; 240 windows per
+       paradigm) with a heart, and seed 13 (subjects 0-2, static and active, 120 windows) with the
+       cardiac and ballistic motion set to zero. Windows passing (hr line within 5 bpm / wrong):
+
+       ======  ==================  ==================  ======================
+       gate    static              active              no heart (pass)
+       ======  ==================  ==================  ======================
+       7 dB    229 / 240, 3 wrong  196 / 240, 1 wrong  20 / 120 (17 %)
+       7.5 dB  223 / 240, 0 wrong  189 / 240, 0 wrong  16 / 120 (13 %)
+       8 dB    217 / 240, 0 wrong  186 / 240, 0 wrong  12 / 120 (10 %)
+       ======  ==================  ==================  ======================
+
+       7.5 dB is the lowest gate that passed no wrong line; real aligned windows of the live demo sit at
+       6.5-9 dB, so 8 dB left some 40 s demos without any valid HR. Without the breath-harmonic rule,
+       37 % of the no-heart windows pass 8 dB: their lines are 2nd/3rd respiration harmonics at
+       50-58 bpm whose own harmonics are respiration harmonics too, which no peak-to-floor statistic
+       of a 20 s window separates from a weak heart.
     8. Respiration: ``Δφ`` integrated back to displacement (cumsum), band-passed 0.1–0.6 Hz in the
        frequency domain, breath peaks by ``find_peaks`` (distance 0.6 / f_r, prominence 0.3 IQR,
        parabolic refinement) [A]; ``BR = 60 (K-1) / (t_K - t_1)`` [P].
