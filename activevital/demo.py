@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import threading
 import time
@@ -77,14 +76,8 @@ def run_demo(options: DemoOptions) -> int:
     record.parent.mkdir(parents=True, exist_ok=True)
     log_dir = record.with_suffix("").with_name(record.stem + "-logs")
     log_dir.mkdir(parents=True, exist_ok=True)
-    port = processes.free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
-    env = dict(os.environ)
-    env.update({"ACTIVEVITAL_CONNECT": endpoint, "ACTIVEVITAL_ROBOT_ID": ROBOT_ID, "PYTHONUNBUFFERED": "1"})
-    env.pop("ACTIVEVITAL_ZENOH_CONFIG", None)
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        env.setdefault(var, "1")
-    bus = BusSettings(robot_id=ROBOT_ID, connect=[endpoint])
+    endpoint, env, bus = processes.local_bus(ROBOT_ID)
+    port = int(endpoint.rsplit(":", 1)[1])
     out = sys.stdout
     say = (
         (lambda text: print(text, file=sys.stderr))

@@ -31,6 +31,21 @@ class Proc:
     log_path: Path
 
 
+def local_bus(robot_id: str) -> tuple[str, dict[str, str], BusSettings]:
+    """A fresh loopback endpoint for a self-contained run: (endpoint, environment for its processes,
+    bus settings for the caller). The environment names the endpoint and robot for every child, drops
+    any deployment Zenoh config, and keeps BLAS to one thread per process."""
+    import os
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    env = dict(os.environ)
+    env.update({"ACTIVEVITAL_CONNECT": endpoint, "ACTIVEVITAL_ROBOT_ID": robot_id, "PYTHONUNBUFFERED": "1"})
+    env.pop("ACTIVEVITAL_ZENOH_CONFIG", None)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(var, "1")
+    return endpoint, env, BusSettings(robot_id=robot_id, connect=[endpoint])
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that nothing listens on right now."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:

@@ -83,7 +83,7 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
     from tqdm import tqdm
 
     from activevital import processes
-    from activevital.common.bus import BusSettings, get, session
+    from activevital.common.bus import get, session
     from activevital.common.keys import status_key
     from activevital.common.messages import RadarConfig, SimClock, Status
     from activevital.common.recording import read_recording
@@ -94,14 +94,8 @@ def run_soak(sim_minutes: float, speed: float, out_dir: Path, sample_s: float = 
     record = out_dir / f"soak-{stamp}.mcap"
     log_dir = out_dir / f"soak-{stamp}-logs"
     log_dir.mkdir(parents=True, exist_ok=True)
-    port = processes.free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
-    env = dict(os.environ)
-    env.update({"ACTIVEVITAL_CONNECT": endpoint, "ACTIVEVITAL_ROBOT_ID": ROBOT_ID, "PYTHONUNBUFFERED": "1"})
-    env.pop("ACTIVEVITAL_ZENOH_CONFIG", None)
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        env.setdefault(var, "1")
-    bus = BusSettings(robot_id=ROBOT_ID, connect=[endpoint])
+    endpoint, env, bus = processes.local_bus(ROBOT_ID)
+    port = int(endpoint.rsplit(":", 1)[1])
     plan = [
         ("recorder", ["record", "-o", str(record)]),
         ("vitals", ["vitals"]),
