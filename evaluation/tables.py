@@ -420,9 +420,9 @@ def _figures(results: list[dict[str, Any]], stats: list[dict[str, Any]], out_dir
         ax.plot(
             [e.header.stamp_ns / 1e9 for e in est if e.hr_bpm],
             [e.hr_bpm for e in est if e.hr_bpm],
-            "o-",
+            "o",
             ms=3,
-            label="estimate (20 s window)",
+            label="estimate (valid 20 s windows; gaps: invalid)",
         )
         ax.set_title(f"{paradigm} (subject {r['subject']})")
         ax.set_xlabel("time [s]")
