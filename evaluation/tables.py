@@ -452,7 +452,8 @@ def _figures(results: list[dict[str, Any]], stats: list[dict[str, Any]], out_dir
     axes[1].set_xlabel("absolute error [bpm]")
     axes[1].set_ylabel("CDF")
     for ax in axes:
-        ax.legend()
+        if ax.get_legend_handles_labels()[0]:  # no valid recording, nothing to label
+            ax.legend()
     fig.suptitle(f"SIMULATED: {len(stats)} recordings x {STATS_RECORD_S:g} s, active paradigm, our method")
     fig.tight_layout()
     paths.append(out_dir / "fig9_error_distribution.png")
