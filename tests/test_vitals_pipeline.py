@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -262,6 +264,42 @@ def test_replay_is_bit_identical(recording) -> None:
             [(e.model_dump(), w.breath_mm.tobytes(), w.heart_mm.tobytes()) for e, w in run(pipeline, frames)]
         )
     assert dumps[0] == dumps[1]
+
+
+class HalvedOnce:
+    """Wraps the pipeline's algorithm and reports half its heart rate in window ``at`` only."""
+
+    def __init__(self, inner, at: int) -> None:
+        self.inner, self.name, self.at, self.calls = inner, inner.name, at, 0
+
+    def estimate(self, *args, **kwargs):
+        result = self.inner.estimate(*args, **kwargs)
+        self.calls += 1
+        if self.calls - 1 == self.at:
+            result = dataclasses.replace(result, hr_bpm=result.hr_bpm / 2.0)
+        return result
+
+
+@pytest.mark.parametrize(
+    ("settings", "held"),
+    [
+        ({}, True),  # 36 bpm, 2 s after a valid 72 bpm: a 36 bpm jump > 15
+        ({"hr_max_jump_bpm": 40.0}, False),  # within the allowed jump
+        ({"hr_max_jump_bpm": 0.0}, False),  # rule off
+        ({"hr_jump_memory_s": 1.0}, False),  # the previous valid window (2 s back) is forgotten
+    ],
+)
+def test_a_heart_rate_jump_from_the_last_valid_window_is_held(recording, settings, held) -> None:
+    config, frames = recording
+    pipeline = VitalsPipeline(VitalsSettings(**settings))
+    pipeline.algorithm = HalvedOnce(pipeline.algorithm, at=3)
+    pipeline.set_config(config)
+    out = [e for e, _ in run(pipeline, frames)]
+    assert len(out) == 10
+    assert (not out[3].hr_valid) == held and ("hr_jump" in out[3].flags) == held
+    assert out[3].hr_bpm == (None if held else pytest.approx(out[2].hr_bpm / 2.0, abs=1.0))
+    # a held window is never the prior: the next one is compared with window 2 and is valid
+    assert all(e.hr_valid and "hr_jump" not in e.flags for i, e in enumerate(out) if i != 3)
 
 
 def test_flush_gives_one_window_for_a_short_record() -> None:
