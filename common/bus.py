@@ -173,6 +173,7 @@ class Publisher:
         self.published += 1
 
     def undeclare(self) -> None:
+        """Release the publisher (before its session closes)."""
         self._pub.undeclare()
 
 
@@ -187,6 +188,7 @@ class RejectLog:
         self._lock = threading.Lock()
 
     def reject(self, full_key: str, error: Exception) -> None:
+        """Count one rejected sample on ``full_key``; log it unless this key logged within the interval."""
         with self._lock:
             self.counts[full_key] = self.counts.get(full_key, 0) + 1
             self.last_error = f"{full_key}: {error}"
@@ -197,6 +199,7 @@ class RejectLog:
 
     @property
     def total(self) -> int:
+        """[-] rejected samples over every key."""
         with self._lock:
             return sum(self.counts.values())
 

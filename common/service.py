@@ -116,6 +116,7 @@ class ServiceContext:
                 return items
 
     def count(self, counter: str, n: int = 1) -> None:
+        """Add ``n`` to the status counter ``counter`` (thread-safe)."""
         with self._lock:
             self.counters[counter] = self.counters.get(counter, 0) + n
 
@@ -137,6 +138,7 @@ class ServiceContext:
         )
 
     def close(self) -> None:
+        """Undeclare everything this context declared (newest first); idempotent."""
         for declared in reversed(self._declared):
             try:
                 declared.undeclare()

@@ -118,7 +118,9 @@ class Algorithm(Protocol):
         *,
         bin_signal: np.ndarray | None = None,
         neighbour_signals: np.ndarray | None = None,
-    ) -> AlgorithmResult: ...
+    ) -> AlgorithmResult:
+        """Rates, breath peaks, quality and waveforms of one window (inputs: see the class)."""
+        ...
 
 
 def check_inputs(phase: np.ndarray, fs_hz: float, wavelength_m: float, min_samples: int = 16) -> np.ndarray:
