@@ -583,11 +583,11 @@ class VitalsPipeline:
         br_ok = br is not None and br_quality is not None and br_quality >= s.br_min_quality_db
         if result is not None and (not hr_ok or not br_ok):
             flags.append("low_quality")
-        hr_valid = trusted and hr_ok
-        if hr_valid and self._hr_jumps(end_ns, chest_bin, hr):
+        hr_valid = trusted and hr_ok and hr is not None
+        if hr_valid and hr is not None and self._hr_jumps(end_ns, chest_bin, hr):
             hr_valid = False
             flags.append("hr_jump")
-        if hr_valid:
+        if hr_valid and hr is not None:
             self._last_hr = (end_ns, int(chest_bin), float(hr))
         br_valid = trusted and br_ok
         intervals = [float(b - a) / _NS for a, b in itertools.pairwise(peak_ns)]

@@ -34,7 +34,7 @@ def choose_heart_peak(
     terms: np.ndarray,
     band_hz: tuple[float, float],
     *,
-    subharmonic_ratio: float = 2.0,
+    subharmonic_ratio: float = 1.6,
     search_hz: float = 0.05,
 ) -> int | None:
     """Index of the heart line: the harmonic-sum maximum, moved to its double when it is a subharmonic [A].
@@ -134,8 +134,11 @@ class ActiveVital:
     heart_harmonics: int = 4
     """[-] heart harmonics summed, each over its own band's floor, in the heart-line score; 1 is the
     paper's fundamental-only spectrum [A]"""
-    subharmonic_ratio: float = 2.0
-    """[-] even-over-odd harmonic evidence above which a pick moves to its double [A, V]"""
+    subharmonic_ratio: float = 1.6
+    """[-] even-over-odd harmonic evidence above which a pick moves to its double [A, V]: on 60 s
+    simulated windows (bench seed 0, 8 subjects; seeds 7 and 11, 6 subjects; heart-free seed 13) every
+    ratio from 1.4 to 1.8 gives the same valid lines and no wrong one; 2.0 kept a 107 bpm heart at its
+    half (53.7 bpm, even/odd 1.89, 10.4 dB, seed 0 active), 1.2 doubles true lines of slow hearts."""
     breath_max_order: int = 3
     """[-] highest respiration harmonic order that invalidates a heart line on it [A, V]"""
     breath_tolerance_hz: float = 0.08
