@@ -31,6 +31,8 @@ DEFAULT_PORT = 7447
 DEFAULT_ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
 ZENOH_DEFAULT_WAIT_BEFORE_CLOSE_US = 5_000_000
 WAIT_BEFORE_CLOSE_US = 60_000_000
+ZENOH_DEFAULT_LEASE_MS = 10_000
+LEASE_MS = 3_000
 
 M = TypeVar("M", bound=Message)
 
@@ -117,6 +119,12 @@ def zenoh_config(settings: BusSettings):  # -> zenoh.Config
     block = "transport/link/tx/queue/congestion_control/block/wait_before_close"
     if json.loads(config.get_json(block)) == ZENOH_DEFAULT_WAIT_BEFORE_CLOSE_US:
         config.insert_json5(block, json.dumps(WAIT_BEFORE_CLOSE_US))
+    # A peer that dies is noticed after one lease; until then the router may hold a blocked publisher
+    # (see above). 3 s instead of Zenoh's 10 s keeps a killed subscriber from stalling the others for
+    # long, and matches deploy/zenoh/*.json5.
+    lease = "transport/link/tx/lease"
+    if json.loads(config.get_json(lease)) == ZENOH_DEFAULT_LEASE_MS:
+        config.insert_json5(lease, json.dumps(LEASE_MS))
     if settings.mode == "client":
         # Keep retrying the router forever instead of failing at start: systemd may start us first.
         config.insert_json5("connect/timeout_ms", json.dumps({"client": -1}))
