@@ -19,8 +19,6 @@ from typing import Any
 
 from activevital.common.errors import ActiveVitalError
 
-SERVICES = ("radar-ingest", "camera", "vision", "controller", "arm", "vitals", "record", "replay")
-
 
 def _bus_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("bus")

@@ -65,9 +65,7 @@ _WANTED = {
 def load_run(path: str | Path, robot_id: str | None = None) -> Run:
     """Read the streams evaluation needs from a recording (one robot: the first one seen, or ``robot_id``)."""
     run = Run(Path(path))
-    for recorded in read_recording(
-        path, ["activevital/*/" + s for s in _WANTED] + ["activevital/*/radar/frames"]
-    ):
+    for recorded in read_recording(path, ["activevital/*/" + s for s in _WANTED]):
         robot = recorded.key.split("/")[1]
         if robot_id is not None and robot != robot_id:
             continue
