@@ -48,7 +48,11 @@ def test_looped_replay_never_builds_a_window_across_the_jump(router_endpoint: st
                     got.append(codec.decode(sample.payload.to_bytes(), VitalsEstimate))
 
             sub = s.declare_subscriber(key(ROBOT, "vitals/estimate"), on_estimate)
-            wait_for(lambda: status() is not None, 60.0, "vitals to answer status")
+            wait_for(
+                lambda: (st := status()) is not None and st.detail.get("ready") == "true",
+                60.0,
+                "vitals to be subscribed (ready)",
+            )
             replay = start_cli(
                 ["replay", str(recording), "--loop", "--rate", "8"], env, tmp_path / "replay.log"
             )

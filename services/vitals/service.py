@@ -111,6 +111,8 @@ def main(settings: VitalsServiceSettings) -> int:
         for robot, config in _ask_configs(ctx, robots):
             configs[(robot, config.radar_id)] = config
         latencies: deque[float] = deque(maxlen=2000)
+        # Subscribed and configured from whatever radar answered: from now on no frame is missed.
+        ctx.detail["ready"] = "true"
 
         def stream_for(robot: str, radar_id: str) -> _Stream:
             chain = streams.get((robot, radar_id))
