@@ -25,7 +25,8 @@ pytestmark = pytest.mark.slow
 # 9 % (first set at 6.29 bpm, 0.53 bpm at 64 % and 13 %, on an earlier simulator). Active every window
 # 8.92 bpm (paper chain 11.37), BI 0.30 s; gated 0.52 bpm at 31 %. After the ego-motion change and the
 # bench's frame-pose fix (2026-12-19): active 9.70 bpm (paper chain 11.39), BI 0.28 s; gated 0.45 bpm at
-# 38 %; static unchanged.
+# 38 %; static unchanged. After the controller's hold hysteresis (2026-12-20): active 9.61 bpm (paper
+# chain 11.23), BI 0.27 s; gated 0.26 bpm at 38 %.
 HR_ALL_BOUND_BPM = 12.0
 BI_ALL_BOUND_S = 0.15
 GATED_COVERAGE_MIN = 0.45

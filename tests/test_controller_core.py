@@ -285,6 +285,42 @@ def test_hold_gives_way_to_realign_only_after_the_drift_lasts():
     assert abs(chest_in_mount(arm, moved)[1]) < 0.01
 
 
+def _hold_then_shift(settings: ControllerSettings, shift_m: float, seconds: float = 3.0):
+    """Hold on a chest, then see it ``shift_m`` to the left for ``seconds``: the states and the arm."""
+    chest = np.array([1.0, 0.0, 1.2])
+    arm = KinematicArm([0.2, 0.0, 1.2])
+    controller = Controller(settings, CAMERA)
+    run_loop(controller, arm, chest, facing_normal(0.0), seconds=3.0)
+    assert controller.state is ControllerState.HOLD
+    moved = chest + np.array([0.0, shift_m, 0.0])
+    t0 = 3_020 * MS
+    states = []
+    for k in range(round(seconds * 15)):
+        t = t0 + k * round(1e9 / 15)
+        arm.advance(1 / 15)
+        controller.on_arm_state(arm.state(t))
+        controller.on_anchor(see_chest(arm, moved, facing_normal(0.0), t))
+        command, status = controller.step(t)
+        if command is not None:
+            arm.command(command)
+        states.append(status.state)
+    return states, chest_in_mount(arm, moved)
+
+
+def test_hold_keeps_the_arm_still_for_a_drift_inside_the_wider_hold_band():
+    # The dead band is 1 cm at 0.8 m (600 px focal length); a 1.5 cm drift is inside twice that.
+    states, _ = _hold_then_shift(ControllerSettings(realign_after_s=1.0), 0.015)
+    assert all(s is ControllerState.HOLD for s in states)
+    # Without the hysteresis the same drift moves the arm once it has lasted a second.
+    states, seen = _hold_then_shift(ControllerSettings(realign_after_s=1.0, hold_band_factor=1.0), 0.015)
+    assert ControllerState.REALIGN in states
+    assert abs(seen[1]) < 0.01
+    # Beyond the hold band the arm realigns, and into the narrow band, not the wide one.
+    states, seen = _hold_then_shift(ControllerSettings(realign_after_s=1.0), 0.025)
+    assert ControllerState.REALIGN in states and states[-1] is ControllerState.HOLD
+    assert abs(seen[1]) < 0.01
+
+
 def test_stale_anchor_stops_the_arm_and_reports_lost():
     chest = np.array([1.2, 0.3, 1.2])
     arm = KinematicArm([0.0, 0.0, 1.2])

@@ -104,6 +104,13 @@ class ControllerSettings(BaseModel):
         gt=0,
         description="[m] a desired move longer than this is 'approach', shorter 'align' [A]",
     )
+    hold_band_factor: float = Field(
+        default=2.0,
+        ge=1.0,
+        description="[-] while holding (and through a loss of the anchor that interrupted a hold), every "
+        "dead band is this many times wider: hysteresis, so sway and keypoint noise do not move the arm "
+        "[A, V on development seeds 1000 and 1100]",
+    )
     settle_anchors: int = Field(
         default=2, ge=1, description="[-] consecutive aligned anchors before hold [A]"
     )
@@ -416,11 +423,16 @@ class Controller:
             )
             reference = (u_ref, law.paper_y(v_ref, anchor.image_height))
         error_px = law.pixel_error(u_px, v_px, reference, anchor.image_height)
+        widen = s.hold_band_factor if self._machine.holding else 1.0
         dead_band = (
-            (s.deadband_px, s.deadband_px)
+            (widen * s.deadband_px, widen * s.deadband_px)
             if s.deadband_px is not None
-            else (law.default_dead_band_px(camera.fx, depth), law.default_dead_band_px(camera.fy, depth))
+            else (
+                widen * law.default_dead_band_px(camera.fx, depth),
+                widen * law.default_dead_band_px(camera.fy, depth),
+            )
         )
+        depth_band = widen * s.depth_deadband_m
         normal_mount = rotation.T @ normal_base if normal_base is not None else None
         incidence = (
             law.angle_between_deg(np.array([1.0, 0.0, 0.0]), -normal_mount)
@@ -433,7 +445,7 @@ class Controller:
         if s.paradigm == "proximity":
             # A person-following approach: along the boresight to the standoff, nothing else [P].
             d_d = chest_mount[0] - s.proximity_distance_m
-            if abs(d_d) <= s.depth_deadband_m:
+            if abs(d_d) <= depth_band:
                 d_d = 0.0
             desired = pose.position + rotation @ np.array([d_d, 0.0, 0.0])
             yaw, pitch = arm.yaw_rad, arm.pitch_rad
@@ -442,7 +454,7 @@ class Controller:
         elif s.orientation == "translation" or normal_mount is None:
             # The paper's law as written; depth regulated on the radar's range, camera depth + offset.
             d_l, d_h, d_d = law.paper_step(
-                error_px, dead_band, depth, s.d_ref_m - offset[0], (camera.fx, camera.fy), s.depth_deadband_m
+                error_px, dead_band, depth, s.d_ref_m - offset[0], (camera.fx, camera.fy), depth_band
             )
             desired = pose.position + rotation @ law.mount_vector_from_paper(d_l, d_h, d_d)
             yaw, pitch = arm.yaw_rad, arm.pitch_rad
@@ -458,7 +470,7 @@ class Controller:
             turn = law.angle_between_deg(
                 law.boresight(pose.yaw_rad, pose.pitch_rad), law.boresight(yaw, pitch)
             )
-            aligned = centred and abs(depth_error) <= s.depth_deadband_m and turn <= s.angle_deadband_deg
+            aligned = centred and abs(depth_error) <= depth_band and turn <= widen * s.angle_deadband_deg
 
         return AnchorEvaluation(
             stamp_ns=anchor.header.stamp_ns,

@@ -10,7 +10,12 @@
 
 Oscillation is prevented by a settle hysteresis [A]: hold is entered only after ``settle_anchors``
 consecutive aligned anchors *and* an arm that reports no motion, and left only after the anchor has
-been outside the dead band continuously for ``realign_after_s``.
+been outside the dead band continuously for ``realign_after_s``. While it holds (:attr:`holding`), the
+controller judges "aligned" against dead bands ``hold_band_factor`` (2) times wider [A]: postural sway
+(1-3 mm, 1-2 degrees) and keypoint noise then leave the arm still, and every move the arm spares is a
+window the vitals chain need not flag ``arm_motion`` (SIMULATED, development seeds 1000 and 1100, 8
+active subjects each: windows flagged ``arm_motion`` among the 16 scored after hold 43 -> 0 and
+55 -> 0 of 128, coverage of our gate 45 -> 47 % and 20 -> 39 %; docs/results.md). A realign still aims into the narrow band.
 
 Staleness (``anchor_fresh``) is judged by the caller against the expected anchor stream (its rate and
 latency, :attr:`~activevital.services.controller.core.Controller.stale_after_ns`), not a fixed age, so a
@@ -152,6 +157,13 @@ class AlignmentStateMachine:
         if state is not ControllerState.LOST:
             self._held_before_lost = False
         self.state = state
+
+    @property
+    def holding(self) -> bool:
+        """True in hold, and in a loss of the anchor that interrupted a hold (hold resumes from it)."""
+        return self.state is ControllerState.HOLD or (
+            self.state is ControllerState.LOST and self._held_before_lost
+        )
 
     @property
     def moving(self) -> bool:
