@@ -20,21 +20,21 @@ __all__ = [
 
 HR_QUALITY_THRESHOLDS: dict[str, float] = {
     "activevital": -5.4,
-    "activevital-paper": 13.0,
-    "second-order-de": -5.5,
-    "bandpass": 18.7,
-    "scattering-model": 16.7,
-    "ti": 0.9,
+    "activevital-paper": 13.2,
+    "second-order-de": -5.2,
+    "bandpass": 19.0,
+    "scattering-model": 16.8,
+    "ti": 1.2,
 }
 """[dB] per algorithm: the HR quality (``AlgorithmResult.hr_quality_db``, each algorithm's own figure, see
 its class) at or above which a window's HR is valid. Each is the 90th percentile of its algorithm's
 quality on heart-free control windows (``heart.present = false``) of the measurement span, static and
 active pooled, rounded up to 0.1 dB, so that at most 10 % of them pass: ``activevital bench gates
 --workers 2 --json`` (SIMULATED, development seed 1000, 8 subjects x 75 s per paradigm, each subject's
-yaw drawn from its own seed, each radar frame at the arm's pose at its own stamp; pooled / static /
-active: activevital -5.42 / -4.04 / -8.77, activevital-paper 12.91 / 13.34 / 12.27, second-order-de
--5.53 / -3.51 / -7.80, bandpass 18.64 / 19.19 / 17.95, scattering-model 16.69 / 17.11 / 15.88, ti 0.86 /
-1.18 / 0.48 dB). The figures differ in kind:
+yaw drawn from its own seed, each radar frame at the arm's pose at its own stamp, the controller's hold
+hysteresis; pooled / static / active: activevital -5.48 / -4.04 / -8.60, activevital-paper 13.18 /
+13.34 / 12.96, second-order-de -5.29 / -3.51 / -6.08, bandpass 18.96 / 19.19 / 18.84, scattering-model
+16.72 / 17.11 / 15.91, ti 1.16 / 1.18 / 1.11 dB). The figures differ in kind:
 ``activevital`` and ``second-order-de`` report an autocorrelation confidence (r = 0.5 is 0 dB), ``ti``
 TI's energy ratio, the others a spectral peak-to-floor ratio. The pipeline setting ``hr_min_quality_db``
 overrides the table for one run."""
