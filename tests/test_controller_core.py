@@ -547,15 +547,48 @@ def test_a_real_loss_of_slow_anchors_still_goes_to_lost_and_resumes_hold():
     chest = np.array([1.0, 0.05, 1.2])
     arm = KinematicArm([0.1, 0.0, 1.2])
     controller = Controller(ControllerSettings(**SLOW_VISION), CAMERA)
-    # Aligned and holding by 8 s; then no anchor from 8 s to 11 s (nine periods).
-    records = run_slow_vision(controller, arm, chest, facing_normal(0.0), 14.0, 3.0, 0.3, gap_s=(8.0, 11.0))
+    # Aligned and holding by 8 s; then no anchor from 8 s to 13 s (fifteen periods).
+    records = run_slow_vision(controller, arm, chest, facing_normal(0.0), 16.0, 3.0, 0.3, gap_s=(8.0, 13.0))
     states = dict(records)
     assert states[max(t for t in states if t < 8.2e9)] is ControllerState.HOLD
     lost = [t for t, state in records if state is ControllerState.LOST]
-    assert lost, "no anchor for nine periods never read as lost"
-    # The last anchor before the gap is stamped just before 8 s; lost 0.3 s + 3 periods after it.
-    assert 8.9e9 <= lost[0] <= 9.6e9
-    assert all(8.9e9 <= t <= 11.5e9 for t in lost)
+    assert lost, "no anchor for fifteen periods never read as lost"
+    # The last anchor before the gap is stamped just before 8 s; holding, lost hold_lost_after_s (3 s)
+    # after it, not latency + 3 periods (1.3 s) as while the arm moves.
+    assert 10.6e9 <= lost[0] <= 11.2e9
+    assert all(10.6e9 <= t <= 13.5e9 for t in lost)
     # Back, the subject has not moved: hold again on the first aligned anchor, no re-alignment.
     after = [state for t, state in records if t > lost[-1]]
     assert after and all(state is ControllerState.HOLD for state in after), set(after)
+
+
+def test_an_occlusion_of_two_seconds_in_hold_is_not_a_loss():
+    # The detector model's occlusions of a torso keypoint last 0.5-2 s (sim/detector.py): no valid
+    # anchor from 8 s to 10 s. Holding, the arm is still and the radar measures on.
+    chest = np.array([1.0, 0.05, 1.2])
+    controller = Controller(ControllerSettings(**SLOW_VISION), CAMERA)
+    records = run_slow_vision(
+        controller,
+        KinematicArm([0.1, 0.0, 1.2]),
+        chest,
+        facing_normal(0.0),
+        13.0,
+        3.0,
+        0.3,
+        gap_s=(8.0, 10.0),
+    )
+    assert [s for t, s in records if t < 8.2e9][-1] is ControllerState.HOLD
+    assert all(s is ControllerState.HOLD for t, s in records if t >= 8.2e9), {s for _, s in records}
+    # The same gap while holding with the bound of a moving arm would have read as lost.
+    controller = Controller(ControllerSettings(**SLOW_VISION, hold_lost_after_s=0.5), CAMERA)
+    records = run_slow_vision(
+        controller,
+        KinematicArm([0.1, 0.0, 1.2]),
+        chest,
+        facing_normal(0.0),
+        13.0,
+        3.0,
+        0.3,
+        gap_s=(8.0, 10.0),
+    )
+    assert ControllerState.LOST in [s for t, s in records if t >= 8.2e9]

@@ -139,6 +139,13 @@ class ControllerSettings(BaseModel):
         ge=1,
         description="[-] expected anchor periods without a new anchor, beyond its latency, before lost [A]",
     )
+    hold_lost_after_s: float = Field(
+        default=3.0,
+        gt=0,
+        description="[s] while holding, the age of the newest valid anchor before lost, when longer than "
+        "the staleness bound of a moving arm: the arm is still and the radar measures on, so a torso "
+        "keypoint occluded for 0.5-2 s does not flap hold to lost [A]",
+    )
     anchor_average_s: float = Field(
         default=0.3,
         ge=0,
@@ -308,10 +315,10 @@ class Controller:
         s = self.settings
         arm = self._arm_history[-1] if self._arm_history else None
         ready = self._camera is not None and arm is not None
-        fresh = (
-            self._last_valid_stamp_ns is not None
-            and now_ns - self._last_valid_stamp_ns <= self.stale_after_ns
-        )
+        stale_after_ns = self.stale_after_ns
+        if self._machine.state is ControllerState.HOLD:
+            stale_after_ns = max(stale_after_ns, round(s.hold_lost_after_s * 1e9))
+        fresh = self._last_valid_stamp_ns is not None and now_ns - self._last_valid_stamp_ns <= stale_after_ns
         new_anchor = False
         if ready and fresh and self._pending_anchor is not None:
             assert arm is not None

@@ -22,7 +22,11 @@ latency, :attr:`~activevital.services.controller.core.Controller.stale_after_ns`
 slow keypoint model (3 Hz, 0.3 s old) does not read as a loss between two anchors. A real loss still
 stops the arm; when anchors come back, a controller that was holding returns to hold on the first
 aligned anchor if the arm has not moved since (it was stopped the whole time): the short loss does not
-cost a re-alignment [A].
+cost a re-alignment [A]. While holding, the controller allows the newest anchor to be
+``hold_lost_after_s`` (3 s) old before lost, where a moving arm allows latency + 3 periods (1.4 s at
+ViTPose-B's rate): an occluded torso keypoint (0.5-2 s) flapped hold to lost about four times a minute
+(SIMULATED, development seeds 1000 and 1100, 8 active subjects each: state changes after the first hold
+30 -> 0 and 48 -> 2).
 """
 
 from __future__ import annotations
