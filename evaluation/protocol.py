@@ -22,7 +22,12 @@ The paper's protocol, as :func:`score_paper_protocol` applies it (the benchmarks
   ``|estimated interval - true interval|``. Missed and extra peaks count as errors: a true interval
   with an unmatched end (a missed breath), or with an unmatched estimated peak between its matches (an
   extra breath), scores an error equal to the true interval itself, as if off by a whole breath [A].
-  ``bi_missed`` and ``bi_extra`` count those intervals.
+  ``bi_missed`` and ``bi_extra`` count those intervals. A true peak within ``bi_edge_margin_s`` = 1 s
+  of the first or last sample any window covers is not a reference breath [A]: the signal cannot show
+  a maximum at its own edge, to any chain or to a reference sensor read the same way (the paper's
+  camera reference of chest motion has the same edges), so such a peak would be a "miss" of every
+  chain alike. The 12 intervals then start at the first peak past the margin; a recording whose true
+  peaks run out before the margin at its end scores fewer intervals.
 """
 
 from __future__ import annotations
@@ -418,6 +423,7 @@ def score_paper_protocol(
     hr_windows: int = 16,
     bi_intervals: int = 12,
     merge_tolerance_s: float = 1.0,
+    bi_edge_margin_s: float = 1.0,
 ) -> dict[str, Any]:
     """One recording scored by the paper's protocol (module docstring) from ``start_s`` on.
 
@@ -460,6 +466,11 @@ def score_paper_protocol(
     ]
     estimated = merge_peaks(np.array(peaks), merge_tolerance_s)
     true_peaks = breaths[breaths >= start_s]
+    if ordered:
+        # The span the windows cover; a true peak at its edge cannot be told from the edge itself.
+        first = min(e.window_start_ns for e in ordered) / _NS + bi_edge_margin_s
+        last = max(e.window_end_ns for e in ordered) / _NS - bi_edge_margin_s
+        true_peaks = true_peaks[(true_peaks >= first) & (true_peaks <= last)]
     bi, missed, extra = bi_errors_with_misses(true_peaks, estimated, bi_intervals)
     scored = len(hr_errors) - missing
     return {

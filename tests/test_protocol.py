@@ -172,3 +172,23 @@ def test_paper_protocol_scores_every_window_from_the_measurement_start() -> None
     assert every["bi_intervals"] == 12 and every["bi_missed"] == every["bi_extra"] == 0
     with pytest.raises(ValueError):
         score_paper_protocol(estimates, truths, scoring="best")  # type: ignore[arg-type]
+
+
+def test_a_true_breath_at_the_edge_of_the_data_is_no_reference_breath() -> None:
+    # Breath peaks every 4 s from 0.3 s: the first sits 0.3 s after the first sample any window holds,
+    # where no signal can show a maximum. The chain finds every other peak.
+    truths = truth_stream(60.0)
+    for t in truths:
+        t.breath_peak_times_ns = [p - round(0.7 * NS) for p in t.breath_peak_times_ns]
+    found = list(np.arange(4.3, 60.0, 4.0))
+    estimates = [estimate(float(s), 75.0, 15.0, found) for s in np.arange(0.0, 40.0, 2.0)]
+    kept = score_paper_protocol(estimates, truths, start_s=0.0)
+    assert (kept["bi_missed"], kept["bi_extra"]) == (0, 0) and kept["bi_intervals"] == 12
+    assert max(abs(e) for e in kept["bi_errors_s"]) < 1e-6
+    # Without the margin that peak is a miss that no chain could avoid.
+    strict = score_paper_protocol(estimates, truths, start_s=0.0, bi_edge_margin_s=0.0)
+    assert strict["bi_missed"] == 1 and strict["bi_errors_s"][0] == pytest.approx(4.0)
+    # The margin is counted from the data, not from the measurement start: a peak 0.3 s after a hold
+    # at 4 s, which the windows before the hold cover, is a reference breath, and missing it counts.
+    late = [estimate(float(s), 75.0, 15.0, found[1:]) for s in np.arange(0.0, 40.0, 2.0)]
+    assert score_paper_protocol(late, truths, start_s=4.0)["bi_missed"] == 1
