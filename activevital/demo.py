@@ -36,7 +36,7 @@ from activevital.common import codec
 from activevital.common.bus import DEFAULT_ENDPOINT, BusSettings, session
 from activevital.common.errors import ActiveVitalError, BusError, ConfigError
 from activevital.common.keys import Stream, check_robot_id
-from activevital.common.messages import ControllerStatus, SimTruth, VitalsEstimate
+from activevital.common.messages import ControllerStatus, SimAck, SimTruth, VitalsEstimate
 from activevital.processes import Proc
 
 ANCHOR_MAX_AGE_S = 0.5
@@ -81,6 +81,7 @@ class _Live:
     truths: list[SimTruth] = field(default_factory=list)
     estimates: list[VitalsEstimate] = field(default_factory=list)
     status: ControllerStatus | None = None
+    acks: dict[str, SimAck] = field(default_factory=dict)  # lock-step: the last acknowledgement of each
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
@@ -394,6 +395,10 @@ def _watch(zs, bus: BusSettings, live: _Live) -> list:
                     live.truths.append(message)
                 elif kind is VitalsEstimate:
                     live.estimates.append(message)
+                elif kind is SimAck:
+                    known = live.acks.get(message.service)
+                    if known is None or message.index > known.index:
+                        live.acks[message.service] = message
                 else:
                     live.status = message
 
@@ -403,6 +408,7 @@ def _watch(zs, bus: BusSettings, live: _Live) -> list:
         zs.declare_subscriber(bus.key(Stream.SIM_TRUTH), on(SimTruth)),
         zs.declare_subscriber(bus.key(Stream.VITALS_ESTIMATE), on(VitalsEstimate)),
         zs.declare_subscriber(bus.key(Stream.CONTROLLER_STATUS), on(ControllerStatus)),
+        zs.declare_subscriber(bus.key(Stream.SIM_ACK), on(SimAck)),
     ]
 
 
@@ -441,8 +447,24 @@ def _run_until_done(options: DemoOptions, lockstep: bool, live: _Live, procs: li
         if newest >= end_ns - int(0.2e9) and time.monotonic() - last_progress > 1.0 + 2.0 / options.speed:
             return
         if time.monotonic() - last_progress > 30.0 or time.monotonic() - started > wall_budget:
-            raise ActiveVitalError("the simulation stopped making progress; see the logs")
+            raise ActiveVitalError(f"the simulation stopped making progress{_behind(live)}; see the logs")
         time.sleep(0.1)
+
+
+def _behind(live: _Live) -> str:
+    """Lock-step: which participants acknowledged the fewest steps, and what each had published."""
+    with live.lock:
+        acks = dict(live.acks)
+    if not acks:
+        return ""
+    last = min(a.index for a in acks.values())
+    parts = [
+        f"{name} at step {a.index} (published {dict(sorted(a.published.items()))})"
+        for name, a in sorted(acks.items())
+        if a.index == last
+    ]
+    ahead = ", ".join(f"{name} {a.index}" for name, a in sorted(acks.items()) if a.index != last)
+    return f" (lock-step: {'; '.join(parts)} behind{'; ahead: ' + ahead if ahead else ''})"
 
 
 def _truth_rates(truths: list[SimTruth], start_ns: int, end_ns: int) -> tuple[float | None, float | None]:

@@ -83,3 +83,16 @@ def test_a_scenario_gives_the_same_estimates_beside_a_cpu_bound_process(tmp_path
     assert quiet["alignment"] == loaded["alignment"]
     for name in ("hr_mae_bpm", "br_mae_bpm", "bi_mae_s", "hr_windows", "bi_intervals"):
         assert quiet[name] == loaded[name], name
+
+
+def test_a_lockstep_stall_names_the_participant_behind() -> None:
+    from activevital.common.messages import Header, SimAck
+    from activevital.demo import _behind, _Live
+
+    live = _Live()
+    assert _behind(live) == ""  # real time: nothing to say
+    for name, index in (("arm", 520), ("camera", 520), ("vision", 519)):
+        published = {"camera/color": 174} if name == "camera" else {}
+        live.acks[name] = SimAck(header=Header(stamp_ns=0), service=name, index=index, published=published)
+    said = _behind(live)
+    assert "vision at step 519" in said and "camera 520" in said and "arm at step" not in said
