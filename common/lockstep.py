@@ -23,10 +23,10 @@ in arrival order, and the step is acknowledged at the service's next :meth:`Lock
 is once the service has handled the batch and published its outputs. Services keep computing from
 message stamps; nothing here reads a wall clock except to bound waits. A participant must subscribe
 before its upstream publishes (the demo starts the clock owner last); a sample that fails to decode is
-not counted, so it stalls the step (a simulation publishes none); so does a sample dropped under
-congestion, which is why the simulated camera's images, dropped when congested in real time, block in
-lock-step (a loaded machine stalled a demo that way for good). A stall the demo sees names the
-participant whose acknowledgements stopped.
+not counted, so it stalls the step (a simulation publishes none); so would a sample dropped under
+congestion, which is why the simulated camera's images, dropped when congested in real time, are
+published by blocking publishers in lock-step. A stall the demo sees names the participant whose
+acknowledgements stopped.
 
 ``ServiceContext.poll`` goes through the gate once a ``sim/step`` names the service, so services need
 no code for it; the simulated drivers ask for each step with :meth:`LockstepGate.next_step` and

@@ -10,7 +10,6 @@ Drivers: ``sim`` (rendered from the simulated world at the arm's pose), ``realse
 
 from __future__ import annotations
 
-import functools
 import time
 from pathlib import Path
 from typing import Any, Literal
@@ -151,10 +150,7 @@ def _capture_sim(
     pose = Pose(vec3(start), yaw_rad=np.radians(scenario.arm.start_yaw_deg))
     period = 1.0 / settings.fps
     if clock.lockstep_step_s is not None and publish is not None:
-        # Lock-step counts every sample of a step (common/lockstep.py): an image dropped under
-        # congestion would stall the run for good, so in lock-step the images block like measurements.
-        blocking = (ctx.publisher(Stream.CAMERA_COLOR, Image), ctx.publisher(Stream.CAMERA_DEPTH, Image))
-        _lockstep_sim(ctx, clock, camera, pose, period, functools.partial(publish, pubs=blocking))
+        _lockstep_sim(ctx, clock, camera, pose, period, publish)
         return
     k = max(0, int(np.ceil(sensor_time_s(clock) / period)))
     while not ctx.stop.is_set() and k * period <= clock.duration_s:
