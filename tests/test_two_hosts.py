@@ -26,7 +26,10 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOT_ID = "nsrobot"
-SPEED = 4.0
+# 2x, not 4x: the simulated camera renders about 15 frames per wall second on this 2-core machine with
+# the deployment beside it, and at 4x that is 3.7 Hz of sensor time, under the doctor's 4 Hz floor for a
+# 15 Hz camera (the doctor test failed that way, alone and in a fresh-clone run).
+SPEED = 2.0
 # Sensor seconds of scenario; the deployment is stopped when the checks are done, long before.
 SCENARIO_S = 1200.0
 ATTACK_SEQ = 777_777
@@ -296,12 +299,21 @@ def test_doctor_from_the_second_computer(deployment):
         "['radar_ingest','camera','vision','controller','arm','vitals','recorder'], True, 4.0, 0.05))"
     )
 
+    last: list[dict] = []
+
     def healthy():
         out = d.python(d.second_ns, d.vision_env, code)
         report = json.loads(out.stdout.strip().splitlines()[-1])
+        last[:] = [report]
         return report if report["healthy"] else None
 
-    report = wait_until("a healthy doctor report", healthy, 60, 1.0)
+    try:
+        report = wait_until("a healthy doctor report", healthy, 60, 1.0)
+    except pytest.fail.Exception:
+        # Say what the doctor found wrong (it timed out once in a loaded fresh-clone run of the suite).
+        found = last[0] if last else {}
+        problems = {k: v for k, v in found.items() if k in ("problems", "notes", "services", "streams")}
+        pytest.fail(f"no healthy doctor report in 60 s; the last one: {json.dumps(problems)[:4000]}")
     assert report["simulated_speed"] == SPEED
     assert report["streams"]["radar/frames"]["sensor_hz"] == pytest.approx(20.0, rel=0.3)
     assert any("sensor stamps start at 0" in n for n in report["notes"])
