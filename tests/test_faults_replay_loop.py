@@ -139,7 +139,12 @@ def test_frames_that_overtake_their_config_are_held_and_run_not_lost(
             config_pub.put(codec.encode(config))
             for frame in frames[40:]:
                 frames_pub.put(codec.encode(frame))
-            wait_for(lambda: len(got) >= 1, 60.0, "the first window's estimate")
+            try:
+                wait_for(lambda: len(got) >= 1, 60.0, "the first window's estimate")
+            except AssertionError as exc:
+                # It timed out here once in a fresh-clone run, after the 40 held frames were counted.
+                st = status()
+                raise AssertionError(f"{exc}; vitals counted {st.counters if st else 'nothing'}") from None
             st = status()
             assert st is not None
             assert st.counters.get("pipeline_frames") == len(frames), st.counters
