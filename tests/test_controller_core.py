@@ -565,30 +565,15 @@ def test_a_real_loss_of_slow_anchors_still_goes_to_lost_and_resumes_hold():
 def test_an_occlusion_of_two_seconds_in_hold_is_not_a_loss():
     # The detector model's occlusions of a torso keypoint last 0.5-2 s (sim/detector.py): no valid
     # anchor from 8 s to 10 s. Holding, the arm is still and the radar measures on.
-    chest = np.array([1.0, 0.05, 1.2])
-    controller = Controller(ControllerSettings(**SLOW_VISION), CAMERA)
-    records = run_slow_vision(
-        controller,
-        KinematicArm([0.1, 0.0, 1.2]),
-        chest,
-        facing_normal(0.0),
-        13.0,
-        3.0,
-        0.3,
-        gap_s=(8.0, 10.0),
-    )
+    def states_with(**settings):
+        controller = Controller(ControllerSettings(**SLOW_VISION, **settings), CAMERA)
+        arm = KinematicArm([0.1, 0.0, 1.2])
+        chest = np.array([1.0, 0.05, 1.2])
+        return run_slow_vision(controller, arm, chest, facing_normal(0.0), 13.0, 3.0, 0.3, gap_s=(8.0, 10.0))
+
+    records = states_with()
     assert [s for t, s in records if t < 8.2e9][-1] is ControllerState.HOLD
     assert all(s is ControllerState.HOLD for t, s in records if t >= 8.2e9), {s for _, s in records}
     # The same gap while holding with the bound of a moving arm would have read as lost.
-    controller = Controller(ControllerSettings(**SLOW_VISION, hold_lost_after_s=0.5), CAMERA)
-    records = run_slow_vision(
-        controller,
-        KinematicArm([0.1, 0.0, 1.2]),
-        chest,
-        facing_normal(0.0),
-        13.0,
-        3.0,
-        0.3,
-        gap_s=(8.0, 10.0),
-    )
+    records = states_with(hold_lost_after_s=0.5)
     assert ControllerState.LOST in [s for t, s in records if t >= 8.2e9]
