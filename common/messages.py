@@ -219,6 +219,29 @@ class RadarFrameFlags(int, Enum):
     OUT_OF_ORDER = 4  # reassembled from reordered packets
 
 
+class MountImu(BaseModel):
+    """What an accelerometer on the radar board measured between the previous frame's stamp and this one.
+
+    In the radar's axes at this frame (x along the boresight, y to its left, z up), gravity removed by
+    the source. The increments are "preintegrated" (Forster et al., IEEE T-RO 33(1), 2017): from them
+    and the previous frames' a chain rebuilds the mount's path up to a constant velocity
+    (``services/vitals/dsp/egomotion.py``), the motion the radar added to every range.
+    """
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    delta_v_m_s: Vec3 = Field(description="[m/s] v(t_k) - v(t_k-1): the specific force integrated once")
+    delta_p_m: Vec3 = Field(
+        description="[m] p(t_k) - p(t_k-1) - v(t_k-1) T: the specific force integrated twice over the interval"
+    )
+    interval_ns: int = Field(
+        ge=0, le=10**10, description="[ns] T, from the previous frame's stamp; 0: a new path"
+    )
+    accel_noise_ug_rthz: float = Field(
+        ge=0.0, le=1e4, description="[ug/sqrt(Hz)] the accelerometer's white noise per axis (its datasheet)"
+    )
+
+
 class RadarFrame(Message):
     """One frame of raw ADC samples from every receiver."""
 
@@ -233,6 +256,9 @@ class RadarFrame(Message):
     flags: int = Field(default=0, ge=0, description="[-] RadarFrameFlags bits")
     missing_bytes: int = Field(
         default=0, ge=0, description="[B] bytes of the frame that never arrived (zero-filled)"
+    )
+    imu: MountImu | None = Field(
+        default=None, description="[-] the radar board's accelerometer increments; None: no IMU on the board"
     )
 
 

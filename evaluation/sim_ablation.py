@@ -90,6 +90,22 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
             "arm.jitter_mm": 0.0,
         },
     ),
+    "no IMU": (
+        "the radar board without its accelerometer (our heart branch keeps the arm's jitter)",
+        {"radar.imu_noise_ug_rthz": None},
+    ),
+    "heart only, no IMU": (
+        "heart only, the radar board without its accelerometer",
+        {
+            **_QUIET_BODY,
+            "subject.breathing.depth_mm": 0.0,
+            "subject.arms": False,
+            "subject.heart.second_harmonic_db": -40.0,
+            "subject.heart.rsa_bpm": 0.0,
+            "subject.heart.hrv_sdnn_ms": 0.0,
+            "radar.imu_noise_ug_rthz": None,
+        },
+    ),
     "heart only + breathing": (
         "heart only with the subject's own breathing back",
         {

@@ -50,6 +50,7 @@ from activevital.common.messages import (
 from activevital.evaluation.protocol import score_paper_protocol
 from activevital.evaluation.seeds import REPORT_SEED, seed_set
 from activevital.services.vitals import algorithms
+from activevital.sim import imu as sim_imu
 from activevital.sim.geometry import Pose
 from activevital.sim.radar import RadarSimulator
 from activevital.sim.scenario import Scenario, random_scenarios
@@ -138,6 +139,7 @@ def simulate(scenario: Scenario, paradigm: str, duration_s: float) -> Recording:
     period_ns = round(config.frame_period_s * 1e9)
     config_id = config.config_id()
     frame_index = 0
+    imu = sim_imu.for_scenario(scenario)
 
     def emit_frame(now_ns: int, pose: Pose) -> None:
         nonlocal frame_index
@@ -148,6 +150,7 @@ def simulate(scenario: Scenario, paradigm: str, duration_s: float) -> Recording:
                 config_id=config_id,
                 frame_index=frame_index,
                 adc=radar.frame(frame_index, t, pose),
+                imu=None if imu is None else imu.sample(frame_index, t, pose),
             )
         )
         rec.truths.extend(truths.due(t, pose))

@@ -230,6 +230,13 @@ class RadarSettings(_Section):
     skin_power_reflectivity: float = Field(
         default=0.38, gt=0.0, le=1.0, description="[-] |Gamma|^2 of skin at 60 GHz"
     )
+    imu_noise_ug_rthz: float | None = Field(
+        default=70.0,
+        ge=0.0,
+        le=10000.0,
+        description="[ug/sqrt(Hz)] white noise of the accelerometer on the radar board (sim/imu.py; "
+        "70: TDK ICM-42688-P datasheet); None: the board has none and frames carry no IMU increments",
+    )
 
 
 class Clutter(_Section):

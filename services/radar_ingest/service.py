@@ -108,6 +108,7 @@ def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
     from activevital.common.errors import ConfigError
     from activevital.common.messages import ArmState
     from activevital.common.simclock import make_clock, sensor_time_s, serve_clock, wall_time_ns
+    from activevital.sim import imu as sim_imu
     from activevital.sim.geometry import Pose
     from activevital.sim.radar import RadarSimulator
     from activevital.sim.scenario import load_scenario
@@ -153,6 +154,7 @@ def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
     n_frames = int(scenario.duration_s / period)
     truths = TruthStream(scenario, world, settings.truth_rate_hz)
     config_id = config.config_id()
+    imu = sim_imu.for_scenario(scenario)
 
     def emit(frame_index: int, t: float, pose: Pose) -> None:
         adc = radar.frame(frame_index, t, pose)
@@ -164,6 +166,7 @@ def _run_sim(ctx: ServiceContext, settings: RadarIngestSettings) -> None:
                 config_id=config_id,
                 frame_index=frame_index,
                 adc=adc,
+                imu=None if imu is None else imu.sample(frame_index, t, pose),
             )
         )
         ctx.count("frames")

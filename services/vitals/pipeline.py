@@ -34,7 +34,7 @@ from activevital.common.messages import (
 
 from . import algorithms
 from .dsp.bins import ChestBinTracker, range_gate
-from .dsp.egomotion import los_displacement_m, slow_ego_motion_m
+from .dsp.egomotion import imu_toward_m, imu_wiener, los_displacement_m, slow_ego_motion_m
 from .dsp.phase import mrc_weights
 from .dsp.range import range_profile
 from .dsp.spectrum import CentroidMode
@@ -152,6 +152,18 @@ class VitalsSettings(BaseModel):
     ego_motion_max_gap_s: float = Field(
         default=0.5, gt=0, description="[s] arm poses further apart leave the window uncompensated [A]"
     )
+    mount_imu: bool = Field(
+        default=True,
+        description="[-] hand the mount's path rebuilt from the frames' IMU increments to the chains that take "
+        "it out of their heart branch (dsp/egomotion.py imu_toward_m; ours); a window with a frame lacking "
+        "them is left uncorrected and counted (imu_skipped)",
+    )
+    mount_imu_cutoff_hz: float = Field(
+        default=0.4,
+        gt=0,
+        lt=5.0,
+        description="[Hz] the IMU's path is high-passed above this (its double integral drifts below) [A]",
+    )
     max_period_error: float = Field(
         default=0.25,
         gt=0,
@@ -212,6 +224,8 @@ class _FrameRing:
         self.stamps = np.zeros(2 * capacity, dtype=np.int64)
         self.defects = np.zeros(2 * capacity, dtype=np.int64)
         self.filled = np.zeros(2 * capacity, dtype=bool)
+        # the frame's IMU along the boresight: delta_v [m/s], delta_p [m], interval [s], noise [ug/rtHz]; NaN: none
+        self.imu = np.full((2 * capacity, 4), np.nan)
         self.start = 0
         self.stop = 0
 
@@ -221,17 +235,25 @@ class _FrameRing:
     def clear(self) -> None:
         self.start = self.stop = 0
 
-    def append(self, profile: np.ndarray, stamp_ns: int, defects: int, filled: bool) -> None:
+    def append(
+        self,
+        profile: np.ndarray,
+        stamp_ns: int,
+        defects: int,
+        filled: bool,
+        imu: tuple[float, float, float, float] | None = None,
+    ) -> None:
         if self.stop == self.profiles.shape[0]:
             keep = min(len(self), self.capacity - 1)
             lo = self.stop - keep
-            for array in (self.profiles, self.stamps, self.defects, self.filled):
+            for array in (self.profiles, self.stamps, self.defects, self.filled, self.imu):
                 array[:keep] = array[lo : self.stop]
             self.start, self.stop = 0, keep
         self.profiles[self.stop] = profile
         self.stamps[self.stop] = stamp_ns
         self.defects[self.stop] = defects
         self.filled[self.stop] = filled
+        self.imu[self.stop] = np.nan if imu is None else imu
         self.stop += 1
         if len(self) > self.capacity:
             self.start = self.stop - self.capacity
@@ -301,6 +323,9 @@ class VitalsPipeline:
                 "arm_states",
                 "ego_windows",
                 "ego_skipped",
+                "imu_windows",
+                "imu_skipped",
+                "imu_below_noise",
             ),
             0,
         )
@@ -316,6 +341,7 @@ class VitalsPipeline:
         # (stamp, x, y, z, yaw, pitch) of the arm's reported poses, for the ego-motion correction
         self._arm_poses: list[tuple[int, float, float, float, float, float]] = []
         self._ego = self.settings.ego_motion and bool(getattr(self.algorithm, "uses_ego_motion", False))
+        self._imu = self.settings.mount_imu and bool(getattr(self.algorithm, "uses_mount_imu", False))
         self._tracker = ChestBinTracker(
             switch_ratio=self.settings.bin_switch_ratio, switch_checks=self.settings.bin_switch_checks
         )
@@ -434,7 +460,11 @@ class VitalsPipeline:
         )
         if defects:
             self.counters["defective_frames"] += 1
-        return self._push_profile(profile, stamp, defects)
+        imu = None
+        if self._imu and frame.imu is not None and frame.imu.interval_ns > 0:
+            i = frame.imu
+            imu = (i.delta_v_m_s[0], i.delta_p_m[0], i.interval_ns / _NS, i.accel_noise_ug_rthz)
+        return self._push_profile(profile, stamp, defects, imu)
 
     def push_slowtime(self, block: SlowTimeIQ) -> list[tuple[VitalsEstimate, VitalsWaveform]]:
         """Add a block of slow-time I/Q samples; returns the windows they complete.
@@ -467,7 +497,11 @@ class VitalsPipeline:
         return results
 
     def _push_profile(
-        self, profile: np.ndarray, stamp: int, defects: int
+        self,
+        profile: np.ndarray,
+        stamp: int,
+        defects: int,
+        imu: tuple[float, float, float, float] | None = None,
     ) -> list[tuple[VitalsEstimate, VitalsWaveform]]:
         """Add one frame's range profile (rx, bins) at ``stamp``: gaps, time jumps, windows."""
         results: list[tuple[VitalsEstimate, VitalsWaveform]] = []
@@ -506,7 +540,11 @@ class VitalsPipeline:
             tolerance = self._period_ns // 2
             self._next_end = _grid_at_or_after(stamp + self._window_ns - tolerance, self._hop_ns)
         results += self._advance(stamp)
-        ring.append(profile, stamp, defects, False)
+        if imu is not None and (
+            self._last_stamp is None or abs(imu[2] * _NS - (stamp - self._last_stamp)) > 0.1 * self._period_ns
+        ):
+            imu = None  # increments over another interval than the one since the last frame (a lost frame)
+        ring.append(profile, stamp, defects, False, imu)
         self._last_stamp = stamp
         return results
 
@@ -674,6 +712,23 @@ class VitalsPipeline:
             return None
         return slow_ego_motion_m(displacement, self._fs, s.ego_motion_cutoff_hz)
 
+    def _mount_motion(self, imu: np.ndarray) -> np.ndarray | None:
+        """[m] The mount's path toward the chest over the window's frames, from their IMU increments
+        (the first frame's increment is from before the window and not needed), scaled by the gain that
+        leaves the least residual given the accelerometer's noise (:func:`imu_wiener`); None without them."""
+        if not self._imu or np.isnan(imu[:, 0]).all():
+            return None
+        if np.isnan(imu[1:]).any():
+            self.counters["imu_skipped"] += 1
+            return None
+        self.counters["imu_windows"] += 1
+        s = self.settings
+        path = imu_toward_m(imu[:, 0], imu[:, 1], imu[:, 2], self._fs, s.mount_imu_cutoff_hz)
+        kept, gain = imu_wiener(path, imu[:, 0], imu[:, 2], self._fs, float(np.max(imu[1:, 3])))
+        if gain < 0.05:
+            self.counters["imu_below_noise"] += 1
+        return kept
+
     def _window(self, begin_ns: int, end_ns: int) -> tuple[VitalsEstimate, VitalsWaveform] | None:
         ring = self._ring
         assert ring is not None, "set_config() comes before frames"
@@ -707,6 +762,9 @@ class VitalsPipeline:
         extra = {} if ego is None else {"ego_toward_m": ego}
         if ego is not None:
             self.counters["ego_windows"] += 1
+        mount = self._mount_motion(ring.imu[span])
+        if mount is not None:
+            extra["mount_toward_m"] = mount
         phase = np.unwrap(np.angle(chest))
         body = bool(np.abs(chest).max() > 0) and body_motion(
             np.diff(phase), fs, burst_ratio=s.motion_burst_ratio

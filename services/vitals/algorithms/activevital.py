@@ -140,10 +140,17 @@ class ActiveVital:
        parabolic refinement) [A]; ``BR = 60 (K-1) / (t_K - t_1)`` [P]. With the arm's poses
        (``ego_toward_m``), the mount's own slow motion toward the chest is subtracted first [A]
        (:mod:`..dsp.egomotion`; the paper's chain has no such step).
+    9. With the radar board's IMU (``mount_toward_m``: the mount's path along the boresight rebuilt from
+       the frames' accelerometer increments, high-passed above 0.4 Hz), the heart branch (6a and the
+       heart waveform) runs steps 1-3 again on the bin turned back by it [A]: the arm's tracking jitter
+       (0.5-5 Hz) is weighed by the second derivative like a heartbeat, and joint encoders do not see
+       it (:mod:`..dsp.egomotion`; the paper's chain has no such step).
     """
 
     uses_ego_motion: ClassVar[bool] = True
     """The pipeline hands :meth:`estimate` the arm's slow motion (``ego_toward_m``)."""
+    uses_mount_imu: ClassVar[bool] = True
+    """The pipeline hands :meth:`estimate` the mount's path from the board's IMU (``mount_toward_m``)."""
     params: ChainParams = field(default_factory=ChainParams)
     name: str = "activevital"
     heart_method: Literal["periodicity", "harmonic-sum"] = "periodicity"
@@ -179,12 +186,17 @@ class ActiveVital:
         neighbour_signals: np.ndarray | None = None,
         stamps_ns: np.ndarray | None = None,
         ego_toward_m: np.ndarray | None = None,
+        mount_toward_m: np.ndarray | None = None,
     ) -> AlgorithmResult:
         """Estimate HR, BR and breath peaks of one window; see :class:`~.base.Algorithm` for inputs.
 
         ``ego_toward_m`` (M,) [m]: the radar mount's own slow motion toward the chest in this window
         (``arm/state``, :mod:`..dsp.egomotion`); the breathing branch runs steps 1-3 again on the bin
-        turned back by it, the heart branch keeps the bin as the radar saw it [A]."""
+        turned back by it, the heart branch keeps the bin as the radar saw it [A].
+
+        ``mount_toward_m`` (M,) [m]: the mount's path along the boresight from the radar board's IMU
+        (:func:`~..dsp.egomotion.imu_toward_m`); the heart branch runs steps 1-3 on the bin turned back by
+        it (step 9) [A]."""
         p = self.params
         phase = check_inputs(phase, fs_hz, wavelength_m)
         if bin_signal is not None and bin_signal.shape != phase.shape:
@@ -201,14 +213,26 @@ class ActiveVital:
                 phase + turn, None if bin_signal is None else bin_signal * np.exp(1j * turn), wavelength_m
             )
         br, br_quality, peaks, breath_mm, breath_hz = breath_branch(breathing_m, fs_hz, p)
+        heart_m = toward_m
+        if mount_toward_m is not None:
+            if mount_toward_m.shape != phase.shape:
+                raise ValueError(
+                    f"mount_toward_m shape {mount_toward_m.shape} differs from phase {phase.shape}"
+                )
+            # As for the breathing branch: turned back before the Hampel filter, which clips the jitter's
+            # larger phase steps and leaves half of it behind when the path is subtracted after it.
+            turn = (4.0 * np.pi / wavelength_m) * mount_toward_m
+            _, heart_m = self._front_end(
+                phase + turn, None if bin_signal is None else bin_signal * np.exp(1j * turn), wavelength_m
+            )
 
         heart_band = band_within_nyquist(p.heart_band_hz, fs_hz)
         if self.heart_method == "periodicity":
-            hr, hr_quality = self._periodicity(toward_m, fs_hz, heart_band)
+            hr, hr_quality = self._periodicity(heart_m, fs_hz, heart_band)
             flags: list[str] = []
         else:
             hr, hr_quality, flags = self._harmonic_sum(refined, fs_hz, heart_band, breath_hz)
-        heart_mm = band_limited_waveform(toward_m, fs_hz, *heart_band) * 1e3
+        heart_mm = band_limited_waveform(heart_m, fs_hz, *heart_band) * 1e3
         return AlgorithmResult(hr, br, peaks, hr_quality, br_quality, breath_mm, heart_mm, flags)
 
     def _front_end(

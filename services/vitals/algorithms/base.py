@@ -115,7 +115,9 @@ class Algorithm(Protocol):
 
     An algorithm whose class sets ``uses_ego_motion = True`` also gets ``ego_toward_m`` (M,) [m], the
     radar mount's own slow motion toward the chest from ``arm/state`` (:mod:`..dsp.egomotion`), when the
-    pipeline has the arm's poses for the window.
+    pipeline has the arm's poses for the window. One whose class sets ``uses_mount_imu = True`` gets
+    ``mount_toward_m`` (M,) [m], the mount's path along the boresight from the frames' IMU increments
+    (:func:`~..dsp.egomotion.imu_toward_m`), when every frame of the window carries them.
     """
 
     @property

@@ -22,14 +22,23 @@ What is and is not removed [A]:
   branch gets the chest as the radar saw it.
 - Rotation of the mount about its own phase centre moves no range and is ignored; so is the small
   change of the line of sight while the chest stays in the beam.
+
+The heart branch gets what the encoders cannot give from an accelerometer on the radar board instead:
+each frame carries the board's preintegrated increments since the frame before
+(:class:`~activevital.common.messages.MountImu`), and :func:`imu_toward_m` rebuilds the mount's path
+along the boresight from them, high-passed (a double integral drifts as a random walk below a few
+tenths of a hertz, and a bias is a parabola). The arm's tracking jitter lives in 0.5-5 Hz, where the
+second derivative of the heart branch weighs it like a heartbeat; a chain that uses the path (ours)
+subtracts it from the chest displacement of its heart branch. The boresight stands for the line of
+sight as above (the controller aims it at the chest).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
+from scipy.signal import butter, sosfiltfilt, welch
 
-__all__ = ["boresight", "los_displacement_m", "slow_ego_motion_m"]
+__all__ = ["boresight", "imu_toward_m", "imu_wiener", "los_displacement_m", "slow_ego_motion_m"]
 
 
 def boresight(yaw_rad: np.ndarray, pitch_rad: np.ndarray) -> np.ndarray:
@@ -101,3 +110,79 @@ def slow_ego_motion_m(displacement_m: np.ndarray, fs_hz: float, cutoff_hz: float
     # scipy's default padding (3 x the filter's length) when the window is long enough
     padlen = min(3 * (2 * len(sos) + 1), d.size - 1)
     return sosfiltfilt(sos, d - d[0], padlen=padlen)
+
+
+def imu_toward_m(
+    delta_v_m_s: np.ndarray, delta_p_m: np.ndarray, interval_s: np.ndarray, fs_hz: float, cutoff_hz: float
+) -> np.ndarray:
+    """[m] The mount's path along its boresight at each frame, from the frames' IMU increments.
+
+    ``delta_v_m_s``, ``delta_p_m`` and ``interval_s`` (M,) are the boresight components of each frame's
+    increments since the frame before (the first frame's are not used: the path starts there at rest).
+    With ``v_k`` the velocity at frame k, ``p_k = p_(k-1) + v_(k-1) T_k + delta_p_k`` and
+    ``v_k = v_(k-1) + delta_v_k``; the unknown starting velocity adds a line, so the path is detrended
+    (quadratic: a bias is a parabola) and high-passed above ``cutoff_hz`` (zero-phase, 4th-order
+    Butterworth). The mount moving along its boresight brings every range that much closer, so a
+    chain subtracts this from its chest displacement toward the radar.
+    """
+    dv = np.asarray(delta_v_m_s, float)
+    dp = np.asarray(delta_p_m, float)
+    dt = np.asarray(interval_s, float)
+    if not (dv.shape == dp.shape == dt.shape and dv.ndim == 1):
+        raise ValueError(f"increments must be three equal 1-D arrays, got {dv.shape}, {dp.shape}, {dt.shape}")
+    if not (0.0 < cutoff_hz < fs_hz / 2.0):
+        raise ValueError(f"cutoff_hz must lie in (0, {fs_hz / 2.0}) Hz, got {cutoff_hz}")
+    m = dv.size
+    if m < 4:
+        return np.zeros(m)
+    velocity = np.concatenate(([0.0], np.cumsum(dv[1:])))  # v_k from v_0 = 0
+    steps = velocity[:-1] * dt[1:] + dp[1:]
+    path = np.concatenate(([0.0], np.cumsum(steps)))
+    t = np.arange(m, dtype=float)
+    path = path - np.polyval(np.polyfit(t, path, 2), t)
+    sos = butter(4, cutoff_hz, btype="highpass", fs=fs_hz, output="sos")
+    padlen = min(3 * (2 * len(sos) + 1), m - 1)
+    return sosfiltfilt(sos, path, padlen=padlen)
+
+
+def imu_wiener(
+    path_m: np.ndarray,
+    delta_v_m_s: np.ndarray,
+    interval_s: np.ndarray,
+    fs_hz: float,
+    noise_ug_rthz: float,
+    segment_s: float = 4.0,
+) -> tuple[np.ndarray, float]:
+    """The IMU's path (:func:`imu_toward_m`) with each frequency kept by how far its motion stands
+    above the accelerometer's noise; returns (path [m], mean gain over 0.5-5 Hz) [A].
+
+    Subtracting ``G`` times a reference holding the mount's motion ``J`` and noise ``N`` leaves
+    ``(1 - G)^2 J + G^2 N``, least at ``G = J / (J + N) = 1 - N / M`` with ``M`` what the reference
+    measured. The spectra are those of the mean acceleration per frame (``delta_v / T``, ``path_m``'s
+    own frames): ``M(f)`` by Welch over ``segment_s`` segments (Hann, half overlap), ``N`` the white
+    floor ``(noise g)^2`` per Hz the datasheet's density gives a boxcar-averaged, frame-rate sequence.
+    The arm's jitter (flat in displacement over 0.5-5 Hz) rises as ``f^2`` in acceleration, so a
+    typical MEMS part sees it above about 1.5 Hz and not at a 1 Hz heartbeat, where subtracting it
+    would only add noise to the chest; on a still mount ``G`` is 0 nearly everywhere.
+    """
+    path = np.asarray(path_m, float)
+    dv = np.asarray(delta_v_m_s, float)
+    dt = np.asarray(interval_s, float)
+    if not (path.shape == dv.shape == dt.shape and path.ndim == 1):
+        raise ValueError(
+            f"path and increments must be equal 1-D arrays, got {path.shape}, {dv.shape}, {dt.shape}"
+        )
+    if not (dt[1:] > 0).all() or not noise_ug_rthz >= 0:
+        raise ValueError("need positive intervals after the first frame and a noise density >= 0")
+    m = path.size
+    per_segment = min(m - 1, round(segment_s * fs_hz))
+    if per_segment < 16:
+        return np.zeros(m), 0.0
+    freqs, measured = welch(dv[1:] / dt[1:], fs=fs_hz, window="hann", nperseg=per_segment)
+    floor = (noise_ug_rthz * 1e-6 * 9.80665) ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain = np.where(measured > 0, np.clip(1.0 - floor / measured, 0.0, 1.0), 0.0)
+    bins = np.fft.rfftfreq(m, 1.0 / fs_hz)
+    kept = np.fft.irfft(np.fft.rfft(path) * np.interp(bins, freqs, gain), m)
+    band = (freqs >= 0.5) & (freqs <= 5.0)
+    return kept, float(gain[band].mean()) if band.any() else 0.0
