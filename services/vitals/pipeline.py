@@ -714,8 +714,9 @@ class VitalsPipeline:
 
     def _mount_motion(self, imu: np.ndarray) -> np.ndarray | None:
         """[m] The mount's path toward the chest over the window's frames, from their IMU increments
-        (the first frame's increment is from before the window and not needed), scaled by the gain that
-        leaves the least residual given the accelerometer's noise (:func:`imu_wiener`); None without them."""
+        (the first frame's increment is from before the window and not needed), each frequency weighted
+        by how far the motion stands above the accelerometer's noise (:func:`imu_wiener`; a mean weight
+        under 0.05 over 0.5-5 Hz counts as ``imu_below_noise``); None without them."""
         if not self._imu or np.isnan(imu[:, 0]).all():
             return None
         if np.isnan(imu[1:]).any():
