@@ -158,6 +158,13 @@ class VitalsSettings(BaseModel):
         "it out of their heart branch (dsp/egomotion.py imu_toward_m; ours); a window with a frame lacking "
         "them is left uncorrected and counted (imu_skipped)",
     )
+    mount_imu_oversubtraction: float = Field(
+        default=2.0,
+        ge=1.0,
+        le=10.0,
+        description="[-] the IMU's weights are 1 - this x noise / measured power per frequency "
+        "(dsp/egomotion.py imu_wiener; 2 chosen on development seeds 1000 and 1100) [A, V]",
+    )
     mount_imu_cutoff_hz: float = Field(
         default=0.4,
         gt=0,
@@ -725,7 +732,10 @@ class VitalsPipeline:
         self.counters["imu_windows"] += 1
         s = self.settings
         path = imu_toward_m(imu[:, 0], imu[:, 1], imu[:, 2], self._fs, s.mount_imu_cutoff_hz)
-        kept, gain = imu_wiener(path, imu[:, 0], imu[:, 2], self._fs, float(np.max(imu[1:, 3])))
+        noise = float(np.max(imu[1:, 3]))
+        kept, gain = imu_wiener(
+            path, imu[:, 0], imu[:, 2], self._fs, noise, oversubtraction=s.mount_imu_oversubtraction
+        )
         if gain < 0.05:
             self.counters["imu_below_noise"] += 1
         return kept

@@ -152,6 +152,7 @@ def imu_wiener(
     fs_hz: float,
     noise_ug_rthz: float,
     segment_s: float = 4.0,
+    oversubtraction: float = 2.0,
 ) -> tuple[np.ndarray, float]:
     """The IMU's path (:func:`imu_toward_m`) with each frequency kept by how far its motion stands
     above the accelerometer's noise; returns (path [m], mean gain over 0.5-5 Hz) [A].
@@ -164,6 +165,11 @@ def imu_wiener(
     The arm's jitter (flat in displacement over 0.5-5 Hz) rises as ``f^2`` in acceleration, so a
     typical MEMS part sees it above about 1.5 Hz and not at a 1 Hz heartbeat, where subtracting it
     would only add noise to the chest; on a still mount ``G`` is 0 nearly everywhere.
+
+    The weight used is ``1 - oversubtraction N / M``: a Welch estimate over a 20 s window scatters by a
+    third either way, so with ``N`` itself half the frequencies of a still mount would keep some noise.
+    Over-subtraction (Berouti, Schwartz and Makhoul, ICASSP 1979, for spectral subtraction) by 2 keeps
+    nothing there; chosen on development seeds 1000 and 1100 (docs/results.md) [A, V].
     """
     path = np.asarray(path_m, float)
     dv = np.asarray(delta_v_m_s, float)
@@ -172,8 +178,10 @@ def imu_wiener(
         raise ValueError(
             f"path and increments must be equal 1-D arrays, got {path.shape}, {dv.shape}, {dt.shape}"
         )
-    if not (dt[1:] > 0).all() or not noise_ug_rthz >= 0:
-        raise ValueError("need positive intervals after the first frame and a noise density >= 0")
+    if not (dt[1:] > 0).all() or not noise_ug_rthz >= 0 or not oversubtraction >= 1:
+        raise ValueError(
+            "need positive intervals after the first frame, a noise density >= 0 and oversubtraction >= 1"
+        )
     m = path.size
     per_segment = min(m - 1, round(segment_s * fs_hz))
     if per_segment < 16:
@@ -181,7 +189,7 @@ def imu_wiener(
     freqs, measured = welch(dv[1:] / dt[1:], fs=fs_hz, window="hann", nperseg=per_segment)
     floor = (noise_ug_rthz * 1e-6 * 9.80665) ** 2
     with np.errstate(divide="ignore", invalid="ignore"):
-        gain = np.where(measured > 0, np.clip(1.0 - floor / measured, 0.0, 1.0), 0.0)
+        gain = np.where(measured > 0, np.clip(1.0 - oversubtraction * floor / measured, 0.0, 1.0), 0.0)
     bins = np.fft.rfftfreq(m, 1.0 / fs_hz)
     kept = np.fft.irfft(np.fft.rfft(path) * np.interp(bins, freqs, gain), m)
     band = (freqs >= 0.5) & (freqs <= 5.0)
