@@ -107,9 +107,12 @@ def slow_ego_motion_m(displacement_m: np.ndarray, fs_hz: float, cutoff_hz: float
     if d.size < 2:
         return np.zeros_like(d)
     sos = butter(4, cutoff_hz, btype="lowpass", fs=fs_hz, output="sos")
-    # scipy's default padding (3 x the filter's length) when the window is long enough
-    padlen = min(3 * (2 * len(sos) + 1), d.size - 1)
-    return sosfiltfilt(sos, d - d[0], padlen=padlen)
+    return _zero_phase(sos, d - d[0])
+
+
+def _zero_phase(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``sosfiltfilt`` with scipy's default padding (3 x the filter's length) where the window allows."""
+    return sosfiltfilt(sos, x, padlen=min(3 * (2 * len(sos) + 1), x.size - 1))
 
 
 def imu_toward_m(
@@ -141,8 +144,7 @@ def imu_toward_m(
     t = np.arange(m, dtype=float)
     path = path - np.polyval(np.polyfit(t, path, 2), t)
     sos = butter(4, cutoff_hz, btype="highpass", fs=fs_hz, output="sos")
-    padlen = min(3 * (2 * len(sos) + 1), m - 1)
-    return sosfiltfilt(sos, path, padlen=padlen)
+    return _zero_phase(sos, path)
 
 
 def imu_wiener(
