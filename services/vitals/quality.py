@@ -19,7 +19,7 @@ __all__ = [
 ]
 
 HR_QUALITY_THRESHOLDS: dict[str, float] = {
-    "activevital": -5.1,
+    "activevital": -0.1,
     "activevital-paper": 13.2,
     "second-order-de": -5.2,
     "bandpass": 19.0,
@@ -33,7 +33,8 @@ active pooled, rounded up to 0.1 dB, so that at most 10 % of them pass: ``active
 --workers 2 --json`` (SIMULATED, development seed 1000, 8 subjects x 75 s per paradigm, each subject's
 yaw drawn from its own seed, each radar frame at the arm's pose at its own stamp, the controller's hold
 hysteresis, our heart branch turned back by the radar board's IMU (over-subtraction 2); pooled / static /
-active: activevital -5.15 / -4.04 / -6.68, activevital-paper 13.18 /
+active: activevital -0.18 / 0.91 / -1.84 (with the moving-RMS gain of step 6a; -5.15 / -4.04 / -6.68
+before it), activevital-paper 13.18 /
 13.34 / 12.96, second-order-de -5.29 / -3.51 / -6.08, bandpass 18.96 / 19.19 / 18.84, scattering-model
 16.72 / 17.11 / 15.91, ti 1.16 / 1.18 / 1.11 dB). The figures differ in kind:
 ``activevital`` and ``second-order-de`` report an autocorrelation confidence (r = 0.5 is 0 dB), ``ti``

@@ -8,6 +8,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from scipy.signal import sosfiltfilt
 
+from ..dsp.gain import moving_rms_normalised
 from ..dsp.hampel import hampel
 from ..dsp.phase import circle_fit_center, phase_difference, unwrapped_phase
 from ..dsp.spectrum import (
@@ -101,7 +102,18 @@ class ActiveVital:
        (0.7) of the highest one there, refined by a parabola
        (:func:`~.second_order_de.autocorrelation_rate`). Blocks of 1 s whose RMS exceeds
        ``burst_ratio`` (3) times the median block (a body movement, an arm step) are left out of the
-       autocorrelation, each lag normalised by the sample pairs it kept.
+       autocorrelation, each lag normalised by the sample pairs it kept. Then the second derivative is
+       divided by its own RMS over a moving ``gain_window_s`` (0.75 s, about one beat;
+       :func:`~..dsp.gain.moving_rms_normalised`), so that every stretch of the window weighs alike
+       in the autocorrelation: the strong stretches around each breath's turns (whose second
+       derivative is several times the heartbeat's, with its own ringing in 0.8-4 Hz) no longer set
+       the period, and the heartbeat, which runs through the whole window, does. Measured on captured
+       heart-branch windows (SIMULATED, development seeds 1000, 1100 and 1800, 12 subjects x 16
+       windows each, every window scored; static / active): without the gain 2.19 / 3.61, 6.29 / 6.69,
+       4.82 / 8.26 bpm; with it 1.04 / 2.64, 3.17 / 5.44, 2.29 / 6.51. Without the burst mask (which
+       finds no block three times the median once the gain has run) the means over the six sets are
+       3.58 / 3.52 / 3.69 / 4.26 bpm for windows of 0.5 / 0.75 / 1.0 / 1.5 s; with the mask taken
+       before the gain, as here, 3.52 at 0.75 s.
        Quality: the autocorrelation r at that lag as ``20 log10(r / (1 - r))`` [dB].
        Why: with breathing at 8-20 /min its 4th-15th harmonics tile the heart band with lines as
        strong as a 0.1-0.2 mm heartbeat, so any spectral line search (the paper's centroid, 6b)
@@ -163,6 +175,9 @@ class ActiveVital:
     """[-] 1 s blocks of the second derivative whose RMS exceeds this times the median block are left
     out of the autocorrelation (body movement, :func:`~.second_order_de.burst_mask`); 0 keeps every
     sample [A, V]"""
+    gain_window_s: float = 0.75
+    """[s] the band-passed second derivative is divided by its own RMS over this moving window before
+    the autocorrelation (:func:`~..dsp.gain.moving_rms_normalised`); 0 leaves it as it is [A, V]"""
     heart_harmonics: int = 4
     """[-] heart harmonics summed, each over its own band's floor, in the heart-line score; 1 is the
     paper's fundamental-only spectrum [A]"""
@@ -258,6 +273,8 @@ class ActiveVital:
         band = band_within_nyquist(self.periodicity_band_hz, fs_hz)
         accel = sosfiltfilt(butter_bandpass(band, fs_hz, 4), second_derivative(toward_m, fs_hz))
         weights = burst_mask(accel, fs_hz, self.burst_ratio) if self.burst_ratio > 0 else None
+        if self.gain_window_s > 0:
+            accel = moving_rms_normalised(accel, fs_hz, self.gain_window_s)
         return autocorrelation_rate(
             accel,
             fs_hz,
