@@ -26,13 +26,16 @@ pytestmark = pytest.mark.slow
 # 8.92 bpm (paper chain 11.37), BI 0.30 s; gated 0.52 bpm at 31 %. After the ego-motion change and the
 # bench's frame-pose fix (2026-12-19): active 9.70 bpm (paper chain 11.39), BI 0.28 s; gated 0.45 bpm at
 # 38 %; static unchanged. After the controller's hold hysteresis (2026-12-20): active 9.61 bpm (paper
-# chain 11.23), BI 0.27 s; gated 0.26 bpm at 38 %.
-HR_ALL_BOUND_BPM = 12.0
+# chain 11.23), BI 0.27 s; gated 0.26 bpm at 38 %. After the moving-RMS gain of our heart branch and its
+# gate (2026-12-20): static 4.80 bpm (paper chain 11.75), BI 0.065 s, gated 0.28 bpm at 69 %, heart-free
+# windows passing 4 %; active 3.85 bpm (paper chain 11.23), BI 0.16 s, gated 0.26 bpm at 46 %. The HR
+# bounds were tightened to about 1.5x these, so that losing the gain's gain fails here.
+HR_ALL_BOUND_BPM = 7.5
 BI_ALL_BOUND_S = 0.15
 GATED_COVERAGE_MIN = 0.45
 GATED_HR_BOUND_BPM = 1.2
 HEART_FREE_PASS_MAX = 0.25
-ACTIVE_HR_ALL_BOUND_BPM = 13.0
+ACTIVE_HR_ALL_BOUND_BPM = 6.0
 ACTIVE_BI_ALL_BOUND_S = 0.45
 ACTIVE_GATED_COVERAGE_MIN = 0.2
 
