@@ -193,15 +193,57 @@ class ServiceContext:
         self._declared.clear()
 
 
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+_stop_state: dict[str, Any] = {"event": None, "reader": None}
+_stop_lock = threading.Lock()
+
+
 def install_stop_handlers(stop: threading.Event) -> None:
     """SIGINT and SIGTERM set ``stop`` (a background process of a non-interactive shell ignores
-    SIGINT; SIGTERM is what systemd and the demo send)."""
+    SIGINT; SIGTERM is what systemd and the demo send). Call from the main thread.
 
-    def handler(signum, frame) -> None:
-        stop.set()
+    No lock is taken in a signal handler. A Python handler runs in the main thread between two
+    bytecodes, possibly while that same thread holds ``stop``'s internal lock (inside ``stop.wait``,
+    or inside the ``stop.set`` of a first signal when a second one comes), and ``stop.set()`` there
+    waits for itself for ever: a service hung for good after two SIGTERMs arrived together (the
+    parent-death signal and the parent watchdog's, :func:`activevital.processes.die_with_parent`).
+    So the C-level handler only writes the signal's number to a pipe (``signal.set_wakeup_fd``), the
+    Python handler does nothing, and a daemon thread that reads the pipe sets ``stop``. The latest
+    call's ``stop`` is the one set (one service per process).
+    """
+    with _stop_lock:
+        _stop_state["event"] = stop
+        if _stop_state["reader"] is None:
+            read_fd, write_fd = os.pipe()
+            os.set_blocking(write_fd, False)
+            signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+            reader = threading.Thread(
+                target=_set_stop_on_signals, args=(read_fd,), name="stop-signals", daemon=True
+            )
+            reader.start()
+            _stop_state["reader"] = reader
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, _note_stop_signal)
 
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
+
+def _note_stop_signal(signum: int, frame: Any) -> None:
+    """The Python-level handler of :data:`STOP_SIGNALS`: nothing (the wakeup pipe carries the signal)."""
+
+
+def _set_stop_on_signals(read_fd: int) -> None:
+    """Set the installed stop event for every stop signal written to the wakeup pipe."""
+    wanted = {int(s) for s in STOP_SIGNALS}
+    while True:
+        try:
+            data = os.read(read_fd, 64)
+        except InterruptedError:
+            continue
+        if not data:
+            return
+        if wanted.intersection(data):
+            event = _stop_state["event"]
+            if event is not None:
+                event.set()
 
 
 def run_service(name: str, bus: BusSettings, body: Callable[[ServiceContext], None]) -> int:

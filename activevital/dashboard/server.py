@@ -19,7 +19,6 @@ from __future__ import annotations
 import ipaddress
 import json
 import logging
-import signal
 import threading
 import time
 from http import HTTPStatus
@@ -35,6 +34,7 @@ from activevital.common.bus import BusSettings, get, open_session
 from activevital.common.errors import ActiveVitalError, BusError, ConfigError, DecodeError
 from activevital.common.keys import Stream
 from activevital.common.messages import VitalsAlarm, VitalsEstimate, VitalsTrend, VitalsWaveform
+from activevital.common.service import install_stop_handlers
 
 log = logging.getLogger(__name__)
 
@@ -262,12 +262,7 @@ def _handler(dashboard: Dashboard, allowed_hosts: set[str]):
 def main(settings: DashboardSettings) -> int:
     """Serve the page until SIGINT/SIGTERM."""
     stop = threading.Event()
-
-    def on_signal(signum, frame) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    install_stop_handlers(stop)  # no lock taken in a signal handler (see there)
     zsession = open_session(settings.bus)
     dashboard = None
     server = None
