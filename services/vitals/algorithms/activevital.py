@@ -113,7 +113,10 @@ class ActiveVital:
        4.82 / 8.26 bpm; with it 1.04 / 2.64, 3.17 / 5.44, 2.29 / 6.51. Without the burst mask (which
        finds no block three times the median once the gain has run) the means over the six sets are
        3.58 / 3.52 / 3.69 / 4.26 bpm for windows of 0.5 / 0.75 / 1.0 / 1.5 s; with the mask taken
-       before the gain, as here, 3.52 at 0.75 s.
+       before the gain, as here, 3.52 at 0.75 s. Checked afterwards on development seed 1900 (nothing
+       chosen on it) it is worse: 2.38 / 3.90 -> 3.52 / 4.87 bpm (docs/results.md). The with/without
+       figures: ``python -m activevital.benchmarks.heart_dev --seed S --subjects 12 --variant
+       gain_window_s=0``.
        Quality: the autocorrelation r at that lag as ``20 log10(r / (1 - r))`` [dB].
        Why: with breathing at 8-20 /min its 4th-15th harmonics tile the heart band with lines as
        strong as a 0.1-0.2 mm heartbeat, so any spectral line search (the paper's centroid, 6b)

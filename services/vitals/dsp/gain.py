@@ -14,9 +14,9 @@ def moving_rms_normalised(x: np.ndarray, fs: float, window_s: float) -> np.ndarr
     Every stretch of the result has about unit RMS, so in a correlation each part of the window weighs
     alike, however strong it was: a strong transient (a breath's turn, a movement) no longer outweighs
     the quiet stretches between, and a periodicity that runs through the whole window (a heartbeat)
-    wins over one that rings only after each transient. The window's edges reflect. A window of 3
-    samples or less (or a signal of 0 energy) is returned unchanged apart from the division by at
-    least the smallest positive float, never by zero.
+    wins over one that rings only after each transient. The window (at least 3 samples) reflects at
+    the signal's edges; a stretch of zero energy stays zero (the divisor is at least the smallest
+    positive float, never zero).
 
     Parameters
     ----------
