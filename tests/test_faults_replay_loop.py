@@ -137,6 +137,14 @@ def test_frames_that_overtake_their_config_are_held_and_run_not_lost(
             except AssertionError as exc:
                 raise AssertionError(f"{exc}; vitals counted {held}") from None
             config_pub.put(codec.encode(config))
+            # The rest only once the config has arrived: on a loaded machine the frames published
+            # after it could overtake it too, and past the hold's 64 frames the oldest are dropped
+            # (frames_before_config_dropped), leaving less than one window (a fresh-clone run).
+            wait_for(
+                lambda: (st := status()) is not None and st.counters.get("pipeline_frames", 0) >= 40,
+                30.0,
+                "the 40 held frames to run once the config arrived",
+            )
             for frame in frames[40:]:
                 frames_pub.put(codec.encode(frame))
             try:
