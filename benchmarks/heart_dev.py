@@ -37,11 +37,22 @@ from activevital.sim.scenario import random_scenarios
 AS_IS = "as is"
 
 
+def _top_level_items(text: str) -> list[str]:
+    """``text`` split at the commas outside JSON brackets (``a=[0.8, 4.0],b=1`` gives two items)."""
+    items, depth, start = [], 0, 0
+    for i, char in enumerate(text):
+        depth += {"[": 1, "{": 1, "]": -1, "}": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            items.append(text[start:i])
+            start = i + 1
+    return [*items, text[start:]]
+
+
 def parse_variant(text: str) -> dict[str, Any]:
     """``NAME=JSON[,NAME=JSON...]`` as field overrides of :class:`ActiveVital`; a clear error otherwise."""
     fields = {f.name for f in dataclasses.fields(ActiveVital)} - {"params", "name"}
     out: dict[str, Any] = {}
-    for item in text.split(","):
+    for item in _top_level_items(text):
         name, sep, value = item.partition("=")
         name = name.strip()
         if not sep or name not in fields:

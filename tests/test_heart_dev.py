@@ -14,6 +14,10 @@ def test_a_variant_names_fields_of_our_chain_as_json() -> None:
         "gain_window_s": 0,
         "peak_fraction": 0.6,
     }
+    assert heart_dev.parse_variant("periodicity_band_hz=[0.8, 4.0],burst_ratio=0") == {
+        "periodicity_band_hz": [0.8, 4.0],
+        "burst_ratio": 0,
+    }
     with pytest.raises(ValueError, match="not NAME=JSON"):
         heart_dev.parse_variant("gain_window=0")
     with pytest.raises(ValueError, match="not JSON"):

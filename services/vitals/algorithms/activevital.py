@@ -97,7 +97,8 @@ class ActiveVital:
     6a. Heart rate (``heart_method = "periodicity"``, the default) [A, V]: the refined difference
        integrated back to displacement, its second derivative (the 7-point stencil of
        :func:`~.second_order_de.second_derivative`), a zero-phase 4th-order Butterworth band-pass
-       0.8-4.0 Hz (heart harmonics kept), its normalised autocorrelation, and the period at the first
+       ``periodicity_band_hz`` 0.8-6.0 Hz (the heart's harmonics kept: up to the third of the fastest
+       heart searched, 3 x 2.0 Hz; see that field), its normalised autocorrelation, and the period at the first
        autocorrelation peak in the lags of the heart band (48-120 bpm) that reaches ``peak_fraction``
        (0.7) of the highest one there, refined by a parabola
        (:func:`~.second_order_de.autocorrelation_rate`). Blocks of 1 s whose RMS exceeds
@@ -170,8 +171,16 @@ class ActiveVital:
     name: str = "activevital"
     heart_method: Literal["periodicity", "harmonic-sum"] = "periodicity"
     """[enum] how the heart rate is found: step 6a (default) or the former spectral search 6b"""
-    periodicity_band_hz: tuple[float, float] = (0.8, 4.0)
-    """[Hz] band of the second derivative whose periodicity gives the heart rate (harmonics kept) [A]"""
+    periodicity_band_hz: tuple[float, float] = (0.8, 6.0)
+    """[Hz] band of the second derivative whose periodicity gives the heart rate [A, V]: its top is three
+    times the heart band's (``params.heart_band_hz``, 2.0 Hz, 120 bpm), so the first three harmonics of
+    every heart searched pass whole. The 0.8-4.0 Hz of the second-order DE and TI sources cut the third
+    harmonic of any heart above 80 bpm and attenuated it from about 65 bpm on (the 4th-order edge); the
+    second derivative weighs that harmonic by 9, and without it a fast heart's period rests on its first
+    two harmonics, whose peaks at T/2 multiples (1.5 T) and breathing's ringing it confuses more often.
+    Measured (SIMULATED, development seeds, 12 subjects x 16 windows, every window, static / active;
+    captured heart-branch windows replayed offline, and ``python -m activevital.benchmarks.heart_dev
+    --variant 'periodicity_band_hz=[0.8, 4.0]'`` reproduces them): see docs/results.md's changelog."""
     peak_fraction: float = 0.7
     """[-] the first autocorrelation peak at least this fraction of the highest is the period [A, V]"""
     burst_ratio: float = 3.0
