@@ -3,9 +3,13 @@
 The gate rule of :data:`activevital.services.vitals.quality.HR_QUALITY_THRESHOLDS`: simulate the
 subjects with every cardiac motion removed (``heart.present = false``), static and active, run every
 algorithm over the measurement span (from the first hold in active), and take the 90th percentile of
-each algorithm's HR quality over every window, static and active pooled, rounded up to 0.1 dB, so that
-at most 10 % of heart-free windows pass. The JSON prints, per algorithm, the pooled, static and active
-90th percentiles, the proposed threshold, the one in force and the pass rate of the one in force.
+each algorithm's HR quality over every window of each paradigm; the higher of the two, rounded up to
+0.1 dB, is the gate, so that at most 10 % of heart-free windows pass in either paradigm. (Until the
+fourteenth report run the two paradigms were pooled: the static 90th percentile sat above the pooled
+one, and the report's static heart-free control passed 12.5 % of its windows under it.) 16 subjects:
+with 8, the static 90th percentile of our chain moved by 1.2 dB between development seeds 1000 and
+1100. The JSON prints, per algorithm, the pooled, static and active 90th percentiles, the proposed
+threshold, the one in force and the pass rate of the one in force, pooled and per paradigm.
 
 Only development seeds are accepted: a gate read off report data would flatter every figure after it.
 """
@@ -34,7 +38,7 @@ from activevital.services.vitals import algorithms
 from activevital.services.vitals.quality import HR_QUALITY_THRESHOLDS
 from activevital.sim.scenario import random_scenarios
 
-DEFAULT_SUBJECTS = 8
+DEFAULT_SUBJECTS = 16
 DEFAULT_DURATION_S = 75.0
 ACTIVE_EXTRA_S = 8.0
 PERCENTILE = 90.0
@@ -55,6 +59,15 @@ def _task(args: tuple[Any, int, str, float, list[str]]) -> dict[str, Any]:
 
 def _p90(values: list[float]) -> float | None:
     return float(np.percentile(values, PERCENTILE)) if values else None
+
+
+def _pass_rate(qualities: list[float | None], threshold: float | None) -> float | None:
+    """Share of the windows whose quality reaches ``threshold`` (a window without one fails)."""
+    if not qualities:
+        return None
+    return sum(1 for q in qualities if threshold is not None and q is not None and q >= threshold) / len(
+        qualities
+    )
 
 
 def run_gates(
@@ -90,23 +103,21 @@ def run_gates(
             for p in ("static", "active")
         }
         every = per["static"] + per["active"]
-        scored = [q for q in every if q is not None]
-        pooled = _p90(scored)
+        p90 = {p: _p90([q for q in per[p] if q is not None]) for p in per}
+        highest = max((v for v in p90.values() if v is not None), default=None)
         in_force = HR_QUALITY_THRESHOLDS.get(name)
         rows.append(
             {
                 "algorithm": name,
                 "windows": len(every),
-                "p90_pooled_db": pooled,
-                "p90_static_db": _p90([q for q in per["static"] if q is not None]),
-                "p90_active_db": _p90([q for q in per["active"] if q is not None]),
-                "proposed_db": math.ceil(pooled * 10.0 - 1e-9) / 10.0 if pooled is not None else None,
+                "p90_pooled_db": _p90([q for q in every if q is not None]),
+                "p90_static_db": p90["static"],
+                "p90_active_db": p90["active"],
+                "proposed_db": math.ceil(highest * 10.0 - 1e-9) / 10.0 if highest is not None else None,
                 "in_force_db": in_force,
-                "pass_rate_in_force": (
-                    sum(1 for q in scored if in_force is not None and q >= in_force) / len(every)
-                    if every
-                    else None
-                ),
+                "pass_rate_in_force": _pass_rate(every, in_force),
+                "pass_rate_in_force_static": _pass_rate(per["static"], in_force),
+                "pass_rate_in_force_active": _pass_rate(per["active"], in_force),
             }
         )
     return {
@@ -116,7 +127,8 @@ def run_gates(
         "seeds": {"subjects": seed, "set": seed_set(seed)},
         "subjects": subjects,
         "duration_s": duration_s,
-        "rule": f"{PERCENTILE:g}th percentile of heart-free HR quality, static and active pooled, rounded up",
+        "rule": f"the higher of the static and the active {PERCENTILE:g}th percentile of heart-free HR quality, "
+        "rounded up to 0.1 dB",
         "rows": rows,
         "seconds": round(time.monotonic() - started, 1),
     }

@@ -29,7 +29,10 @@ pytestmark = pytest.mark.slow
 # chain 11.23), BI 0.27 s; gated 0.26 bpm at 38 %. After the moving-RMS gain of our heart branch and its
 # gate (2026-12-20): static 4.80 bpm (paper chain 11.75), BI 0.065 s, gated 0.28 bpm at 69 %, heart-free
 # windows passing 4 %; active 3.85 bpm (paper chain 11.23), BI 0.16 s, gated 0.26 bpm at 46 %. The HR
-# bounds were tightened to about 1.5x these, so that losing the gain's gain fails here.
+# bounds were tightened to about 1.5x these, so that losing the gain's gain fails here. After the
+# 0.8-6.0 Hz band of step 6a and the per-paradigm gate rule (2026-12-22): static 5.44 bpm (worse: this
+# small set is one of the few where the band does not help), gated 0.19 bpm at 69 %, heart-free windows
+# passing 2 %; active 3.07 bpm, gated 0.20 bpm at 44 %; bounds unchanged.
 HR_ALL_BOUND_BPM = 7.5
 BI_ALL_BOUND_S = 0.15
 GATED_COVERAGE_MIN = 0.45

@@ -28,8 +28,11 @@ def test_the_proposed_gate_passes_at_most_a_tenth_of_heart_free_windows() -> Non
     assert [r["algorithm"] for r in result["rows"]] == ["activevital", "bandpass"]
     for row in result["rows"]:
         assert row["windows"] > 10
-        p90 = row["p90_pooled_db"]
-        assert p90 is not None and p90 <= row["proposed_db"] < p90 + 0.1 + 1e-9
+        highest = max(row["p90_static_db"], row["p90_active_db"])
+        assert highest <= row["proposed_db"] < highest + 0.1 + 1e-9
+        assert min(row["p90_static_db"], row["p90_active_db"]) <= row["p90_pooled_db"] <= highest
         assert row["in_force_db"] == HR_QUALITY_THRESHOLDS[row["algorithm"]]
-        assert 0.0 <= row["pass_rate_in_force"] <= 1.0
+        rates = [row[f"pass_rate_in_force{k}"] for k in ("", "_static", "_active")]
+        assert all(0.0 <= r <= 1.0 for r in rates)
+        assert min(rates[1:]) <= rates[0] <= max(rates[1:])
     assert result["seeds"]["set"] == "development"

@@ -19,24 +19,25 @@ __all__ = [
 ]
 
 HR_QUALITY_THRESHOLDS: dict[str, float] = {
-    "activevital": -0.1,
-    "activevital-paper": 13.2,
-    "second-order-de": -5.2,
-    "bandpass": 19.0,
-    "scattering-model": 16.8,
-    "ti": 1.2,
+    "activevital": -0.2,
+    "activevital-paper": 12.9,
+    "second-order-de": -5.9,
+    "bandpass": 18.7,
+    "scattering-model": 16.9,
+    "ti": 1.1,
 }
 """[dB] per algorithm: the HR quality (``AlgorithmResult.hr_quality_db``, each algorithm's own figure, see
-its class) at or above which a window's HR is valid. Each is the 90th percentile of its algorithm's
-quality on heart-free control windows (``heart.present = false``) of the measurement span, static and
-active pooled, rounded up to 0.1 dB, so that at most 10 % of them pass: ``activevital bench gates
---workers 2 --json`` (SIMULATED, development seed 1000, 8 subjects x 75 s per paradigm, each subject's
-yaw drawn from its own seed, each radar frame at the arm's pose at its own stamp, the controller's hold
-hysteresis, our heart branch turned back by the radar board's IMU (over-subtraction 2); pooled / static /
-active: activevital -0.18 / 0.91 / -1.84 (with the moving-RMS gain of step 6a; -5.15 / -4.04 / -6.68
-before it), activevital-paper 13.18 /
-13.34 / 12.96, second-order-de -5.29 / -3.51 / -6.08, bandpass 18.96 / 19.19 / 18.84, scattering-model
-16.72 / 17.11 / 15.91, ti 1.16 / 1.18 / 1.11 dB). The figures differ in kind:
+its class) at or above which a window's HR is valid. Each is the higher of its algorithm's static and
+active 90th percentiles of quality on heart-free control windows (``heart.present = false``) of the
+measurement span, rounded up to 0.1 dB, so that at most 10 % of them pass in either paradigm:
+``activevital bench gates --workers 2 --json`` (SIMULATED, development seed 1000, 16 subjects x 75 s per
+paradigm, each subject's yaw drawn from its own seed, each radar frame at the arm's pose at its own
+stamp, the controller's hold hysteresis, our heart branch turned back by the radar board's IMU
+(over-subtraction 2), with the moving-RMS gain and the 0.8-6.0 Hz band of step 6a; 84 s). Pooled /
+static / active: activevital -1.51 / -0.26 / -3.60, activevital-paper 12.62 / 12.90 / 12.32,
+second-order-de -6.79 / -5.92 / -8.12, bandpass 18.53 / 18.63 / 18.21, scattering-model 16.52 / 16.84 /
+15.88, ti 1.01 / 1.08 / 0.78 dB. Until the fourteenth report run the rule took the pooled 90th
+percentile of 8 subjects (docs/results.md). The figures differ in kind:
 ``activevital`` and ``second-order-de`` report an autocorrelation confidence (r = 0.5 is 0 dB), ``ti``
 TI's energy ratio, the others a spectral peak-to-floor ratio. The pipeline setting ``hr_min_quality_db``
 overrides the table for one run."""
