@@ -12,6 +12,7 @@ from activevital.services.vitals.algorithms.activevital import (
     ActiveVital,
     choose_heart_peak,
     on_breath_harmonic,
+    on_lowest_breath_harmonics,
 )
 from activevital.services.vitals.algorithms.activevital_paper import ActiveVitalPaper, paper_heart_spectrum
 from activevital.services.vitals.algorithms.bandpass import butter_bandpass
@@ -114,6 +115,43 @@ def test_on_breath_harmonic_counts_low_orders_only() -> None:
     assert not on_breath_harmonic(1.0, 0.25)  # order 4
     assert not on_breath_harmonic(0.25, 0.25)  # the respiration line itself
     assert not on_breath_harmonic(0.5, None)
+
+
+def test_the_lowest_breath_harmonic_inside_the_heart_band_is_the_one_that_counts() -> None:
+    # 15 / min: the 3rd harmonic (0.75 Hz) lies below the band's 0.8 Hz, the 4th (1.0 Hz) is the lowest in
+    assert on_lowest_breath_harmonics(1.0, 0.25, 0.8)
+    assert on_lowest_breath_harmonics(1.04, 0.25, 0.8)  # within 0.05 Hz
+    assert not on_lowest_breath_harmonics(1.06, 0.25, 0.8)
+    assert not on_lowest_breath_harmonics(0.75, 0.25, 0.8)  # below the band
+    assert not on_lowest_breath_harmonics(1.25, 0.25, 0.8)  # the 5th: only with two orders
+    assert on_lowest_breath_harmonics(1.25, 0.25, 0.8, orders=2)
+    # 25 / min: the 2nd harmonic (0.83 Hz) is already inside
+    assert on_lowest_breath_harmonics(50.0 / 60.0, 25.0 / 60.0, 0.8)
+    assert not on_lowest_breath_harmonics(1.25, 25.0 / 60.0, 0.8)
+    # an exact edge: 16 / min puts its 3rd harmonic on 0.8 Hz
+    assert on_lowest_breath_harmonics(0.8, 16.0 / 60.0, 0.8)
+    assert not on_lowest_breath_harmonics(1.0, None, 0.8)
+    assert not on_lowest_breath_harmonics(1.0, 0.0, 0.8)
+    assert not on_lowest_breath_harmonics(1.0, 0.25, 0.8, orders=0)
+
+
+def test_a_heart_free_chest_read_on_its_lowest_breath_harmonic_gets_no_quality() -> None:
+    """15 / min breathing whose harmonics fall as 1/k^3, no heart: the periodicity in the heart band is
+    the 4th harmonic's (60 bpm), which the rule takes out of the gate; a heart at 84 bpm is kept."""
+    t = np.arange(int(20 * FS)) / FS
+    psi = 2 * np.pi * 0.25 * t
+    breathing = sum(2.5 / k**3 * np.cos(k * psi + 0.7 * k) for k in range(1, 12))
+    heart_free = ActiveVital().estimate(phase_of(breathing, noise_rad=0.002), FS, WAVELENGTH)
+    assert heart_free.hr_bpm == pytest.approx(60.0, abs=3.0)  # the comb's neighbours pull it off 60
+    assert heart_free.hr_quality_db is None and "breath_harmonic" in heart_free.flags
+    without = ActiveVital(breath_harmonic_orders=0).estimate(
+        phase_of(breathing, noise_rad=0.002), FS, WAVELENGTH
+    )
+    assert without.hr_quality_db is not None and not without.flags
+    heart = 0.1 * np.cos(2 * np.pi * 1.4 * t) + 0.05 * np.cos(2 * np.pi * 2.8 * t + 1.0)
+    ours = ActiveVital().estimate(phase_of(breathing + heart, noise_rad=0.002), FS, WAVELENGTH)
+    assert ours.hr_bpm == pytest.approx(84.0, abs=1.0)
+    assert ours.hr_quality_db is not None and "breath_harmonic" not in ours.flags
 
 
 def test_second_derivative_of_a_parabola_and_a_sinusoid() -> None:

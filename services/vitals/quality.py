@@ -19,7 +19,7 @@ __all__ = [
 ]
 
 HR_QUALITY_THRESHOLDS: dict[str, float] = {
-    "activevital": -0.2,
+    "activevital": -1.6,
     "activevital-paper": 12.9,
     "second-order-de": -5.9,
     "bandpass": 18.7,
@@ -33,8 +33,9 @@ measurement span, rounded up to 0.1 dB, so that at most 10 % of them pass in eit
 ``activevital bench gates --workers 2 --json`` (SIMULATED, development seed 1000, 16 subjects x 75 s per
 paradigm, each subject's yaw drawn from its own seed, each radar frame at the arm's pose at its own
 stamp, the controller's hold hysteresis, our heart branch turned back by the radar board's IMU
-(over-subtraction 2), with the moving-RMS gain and the 0.8-6.0 Hz band of step 6a; 84 s). Pooled /
-static / active: activevital -1.51 / -0.26 / -3.60, activevital-paper 12.62 / 12.90 / 12.32,
+(over-subtraction 2), with the moving-RMS gain, the 0.8-6.0 Hz band and the lowest-breath-harmonic rule
+of step 6a; 84 s, ours again after the rule with ``--algorithm activevital``, 92 s). Pooled / static /
+active: activevital -2.66 / -1.63 / -5.39 (-1.51 / -0.26 / -3.60 before the rule), activevital-paper 12.62 / 12.90 / 12.32,
 second-order-de -6.79 / -5.92 / -8.12, bandpass 18.53 / 18.63 / 18.21, scattering-model 16.52 / 16.84 /
 15.88, ti 1.01 / 1.08 / 0.78 dB. Until the fourteenth report run the rule took the pooled 90th
 percentile of 8 subjects (docs/results.md). The figures differ in kind:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal
 
@@ -25,7 +26,13 @@ from .bandpass import butter_bandpass
 from .base import AlgorithmResult, ChainParams, band_within_nyquist, breath_branch, check_inputs
 from .second_order_de import autocorrelation_rate, burst_mask, second_derivative
 
-__all__ = ["ActiveVital", "choose_heart_peak", "on_breath_harmonic", "scaled_taps"]
+__all__ = [
+    "ActiveVital",
+    "choose_heart_peak",
+    "on_breath_harmonic",
+    "on_lowest_breath_harmonics",
+    "scaled_taps",
+]
 
 
 def scaled_taps(taps_at_20hz: int, fs_hz: float) -> int:
@@ -83,6 +90,30 @@ def on_breath_harmonic(
     return 2 <= order <= max_order and abs(freq_hz - order * breath_hz) <= tolerance_hz
 
 
+def on_lowest_breath_harmonics(
+    freq_hz: float,
+    breath_hz: float | None,
+    band_low_hz: float,
+    *,
+    orders: int = 1,
+    tolerance_hz: float = 0.05,
+) -> bool:
+    """Whether ``freq_hz`` lies within ``tolerance_hz`` of one of the lowest ``orders`` respiration
+    harmonics ``k * breath_hz`` (k >= 2) inside the heart band (``k * breath_hz >= band_low_hz``) [A].
+
+    A breath's harmonics fall with their order (1/k^3 for a smooth breath), so the strongest periodicity
+    breathing puts into the heart band is its lowest harmonic there: the 4th at 13 /min, the 2nd at
+    25 /min. A window without a heartbeat finds its period there (development seeds, see
+    :class:`ActiveVital`'s step 6a), and a heart at that rate cannot be told from it. ``orders`` < 1,
+    None or a non-positive ``breath_hz`` gives False.
+    """
+    if breath_hz is None or not breath_hz > 0 or orders < 1:
+        return False
+    lowest = max(2, math.ceil(band_low_hz / breath_hz - 1e-9))
+    order = round(freq_hz / breath_hz)
+    return lowest <= order < lowest + orders and abs(freq_hz - order * breath_hz) <= tolerance_hz
+
+
 @dataclass(frozen=True)
 class ActiveVital:
     """The paper's chain [P] with the note's parameters and our refinements [A].
@@ -118,7 +149,14 @@ class ActiveVital:
        chosen on it) it is worse: 2.38 / 3.90 -> 3.52 / 4.87 bpm (docs/results.md). The with/without
        figures: ``python -m activevital.benchmarks.heart_dev --seed S --subjects 12 --variant
        gain_window_s=0``.
-       Quality: the autocorrelation r at that lag as ``20 log10(r / (1 - r))`` [dB].
+       Quality: the autocorrelation r at that lag as ``20 log10(r / (1 - r))`` [dB]; none, and the
+       flag ``breath_harmonic``, when the rate lies within 3 bpm of the lowest respiration harmonic
+       inside the heart band (:func:`on_lowest_breath_harmonics`, with the window's breathing rate):
+       there heart-free windows find their period, so the gate, calibrated on them, had to sit high
+       enough to keep them out and failed half of the true heart windows with them. Measured by quality
+       alone on captured windows (SIMULATED; gate at the 90th percentile of dev 1000's heart-free
+       windows, 12 subjects, static / active): the gate -0.23 -> -4.44 dB; coverage and gated MAE on
+       dev 1000, 1100, 1800, 1900 (chosen on) and 1910, 1920 (checked) in docs/results.md.
        Why: with breathing at 8-20 /min its 4th-15th harmonics tile the heart band with lines as
        strong as a 0.1-0.2 mm heartbeat, so any spectral line search (the paper's centroid, 6b)
        often lands on one; their comb repeats only every breath (3-7 s),
@@ -190,6 +228,12 @@ class ActiveVital:
     gain_window_s: float = 0.75
     """[s] the band-passed second derivative is divided by its own RMS over this moving window before
     the autocorrelation (:func:`~..dsp.gain.moving_rms_normalised`); 0 leaves it as it is [A, V]"""
+    breath_harmonic_orders: int = 1
+    """[-] step 6a: a heart rate on one of the lowest this many respiration harmonics inside the heart band
+    (:func:`on_lowest_breath_harmonics`) gets no quality and the flag ``breath_harmonic``; 0 turns the
+    rule off [A, V]"""
+    breath_harmonic_tolerance_hz: float = 0.05
+    """[Hz] step 6a: how near that harmonic counts as on it (3 bpm) [A, V]"""
     heart_harmonics: int = 4
     """[-] heart harmonics summed, each over its own band's floor, in the heart-line score; 1 is the
     paper's fundamental-only spectrum [A]"""
@@ -257,6 +301,17 @@ class ActiveVital:
         if self.heart_method == "periodicity":
             hr, hr_quality = self._periodicity(heart_m, fs_hz, heart_band)
             flags: list[str] = []
+            # the breaths' own rate (from their peaks) places the harmonics better than the line's bin
+            breaths_hz = br / 60.0 if br is not None else breath_hz
+            if hr is not None and on_lowest_breath_harmonics(
+                hr / 60.0,
+                breaths_hz,
+                heart_band[0],
+                orders=self.breath_harmonic_orders,
+                tolerance_hz=self.breath_harmonic_tolerance_hz,
+            ):
+                hr_quality = None
+                flags.append("breath_harmonic")
         else:
             hr, hr_quality, flags = self._harmonic_sum(refined, fs_hz, heart_band, breath_hz)
         heart_mm = band_limited_waveform(heart_m, fs_hz, *heart_band) * 1e3
