@@ -13,6 +13,7 @@ from activevital.services.vitals.algorithms.activevital import (
     choose_heart_peak,
     on_breath_harmonic,
     on_lowest_breath_harmonics,
+    subharmonic_lag,
 )
 from activevital.services.vitals.algorithms.activevital_paper import ActiveVitalPaper, paper_heart_spectrum
 from activevital.services.vitals.algorithms.bandpass import butter_bandpass
@@ -133,6 +134,24 @@ def test_the_lowest_breath_harmonic_inside_the_heart_band_is_the_one_that_counts
     assert not on_lowest_breath_harmonics(1.0, None, 0.8)
     assert not on_lowest_breath_harmonics(1.0, 0.0, 0.8)
     assert not on_lowest_breath_harmonics(1.0, 0.25, 0.8, orders=0)
+
+
+def test_a_period_of_two_beats_is_halved_when_the_spectrum_has_only_even_lines() -> None:
+    """A 105 bpm heart whose autocorrelation is higher at two beats than at one: the spectrum's lines at
+    1.75 and 3.5 Hz are the even multiples of the 52.5 bpm pick, nothing lies at its odd ones, so the
+    lag is halved; a 52 bpm heart, whose fundamental and 3rd harmonic are there too, keeps its lag."""
+    lags = np.arange(40)
+    acf = np.cos(2 * np.pi * lags / 11.43) * np.exp(-lags / 200.0)
+    acf[22:25] += np.array([0.0, 0.3, 0.0])  # 2T made higher than T
+    freqs = np.linspace(0.0, 10.0, 2049)
+
+    def lines(*hz: float) -> np.ndarray:
+        return sum(np.exp(-0.5 * ((freqs - f) / 0.01) ** 2) for f in hz) + 0.01
+
+    assert subharmonic_lag(acf, 23, 10, 25, freqs, lines(1.75, 3.5), FS, 1.6) == 11
+    assert subharmonic_lag(acf, 23, 10, 25, freqs, lines(0.87, 1.75, 2.6, 3.5), FS, 1.6) == 23
+    # no autocorrelation peak near half the lag: nothing to move to
+    assert subharmonic_lag(np.cos(2 * np.pi * lags / 23.0), 23, 10, 25, freqs, lines(1.75), FS, 1.6) == 23
 
 
 def test_a_heart_free_chest_read_on_its_lowest_breath_harmonic_gets_no_quality() -> None:

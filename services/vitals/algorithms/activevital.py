@@ -90,6 +90,43 @@ def on_breath_harmonic(
     return 2 <= order <= max_order and abs(freq_hz - order * breath_hz) <= tolerance_hz
 
 
+def subharmonic_lag(
+    acf: np.ndarray,
+    lag: int,
+    lo: int,
+    hi: int,
+    freqs: np.ndarray,
+    spectrum: np.ndarray,
+    fs_hz: float,
+    ratio: float,
+    *,
+    search_hz: float = 0.05,
+) -> int:
+    """Half of ``lag`` when the chosen period is twice the heart's, else ``lag`` [A].
+
+    The autocorrelation peaks at every multiple of the period; when the one at 2T exceeds the one at T
+    by more than 1 / peak_fraction the first-peak rule returns 2T, half the rate. The spectrum tells:
+    at the rate ``f = fs / lag`` a heart at 2f has its lines on the even multiples (2f, 4f) and nothing
+    at f and 3f, while a heart at f has its fundamental and 3rd harmonic there. So when the even lines
+    (each the spectrum's maximum within ``search_hz``) exceed ``ratio`` times the odd ones, the highest
+    autocorrelation peak within 1.5 lags of ``lag / 2`` in ``[lo, hi]`` is taken instead, the rule
+    :func:`choose_heart_peak` applies to the harmonic sum of step 6b. Without such a peak ``lag`` stays.
+    """
+    lags = np.arange(lo, hi + 1)
+    peaks = lags[(acf[lags] > acf[lags - 1]) & (acf[lags] >= acf[lags + 1]) & (acf[lags] > 0)]
+    near = peaks[np.abs(peaks - lag / 2.0) <= 1.5]
+    if near.size == 0:
+        return lag
+    f0 = fs_hz / lag
+
+    def line(f_hz: float) -> float:
+        inside = np.abs(freqs - f_hz) <= search_hz
+        return float(spectrum[inside].max()) if inside.any() else 0.0
+
+    odd, even = line(f0) + line(3.0 * f0), line(2.0 * f0) + line(4.0 * f0)
+    return int(near[np.argmax(acf[near])]) if even > ratio * odd else lag
+
+
 def on_lowest_breath_harmonics(
     freq_hz: float,
     breath_hz: float | None,
@@ -238,7 +275,9 @@ class ActiveVital:
     """[-] heart harmonics summed, each over its own band's floor, in the heart-line score; 1 is the
     paper's fundamental-only spectrum [A]"""
     subharmonic_ratio: float = 1.6
-    """[-] even-over-odd harmonic evidence above which a pick moves to its double [A, V]: on 60 s
+    """[-] even-over-odd harmonic evidence above which a pick moves to its double, in step 6b's spectrum
+    and (since the sixteenth report run) for step 6a's period, halved by :func:`subharmonic_lag`; 0 turns
+    the latter off [A, V]: on 60 s
     simulated windows (bench seed 0, 8 subjects; seeds 7 and 11, 6 subjects; heart-free seed 13) every
     ratio from 1.4 to 1.8 gives the same valid lines and no wrong one; 2.0 kept a 107 bpm heart at its
     half (53.7 bpm, even/odd 1.89, 10.4 dB, seed 0 active), 1.2 doubles true lines of slow hearts."""
@@ -342,6 +381,12 @@ class ActiveVital:
         weights = burst_mask(accel, fs_hz, self.burst_ratio) if self.burst_ratio > 0 else None
         if self.gain_window_s > 0:
             accel = moving_rms_normalised(accel, fs_hz, self.gain_window_s)
+        kept = accel if weights is None else accel * weights
+        freqs, spectrum = magnitude_spectrum(kept - np.mean(kept), fs_hz, self.params.nfft)
+
+        def halve_a_subharmonic(acf: np.ndarray, lag: int, lo: int, hi: int) -> int:
+            return subharmonic_lag(acf, lag, lo, hi, freqs, spectrum, fs_hz, self.subharmonic_ratio)
+
         return autocorrelation_rate(
             accel,
             fs_hz,
@@ -349,6 +394,7 @@ class ActiveVital:
             60.0 * heart_band[1],
             fraction=self.peak_fraction,
             weights=weights,
+            revise_lag=halve_a_subharmonic if self.subharmonic_ratio > 0 else None,
         )
 
     def _harmonic_sum(

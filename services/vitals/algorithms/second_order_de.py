@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -108,6 +109,7 @@ def autocorrelation_rate(
     *,
     fraction: float = 0.8,
     weights: np.ndarray | None = None,
+    revise_lag: Callable[[np.ndarray, int, int, int], int] | None = None,
 ) -> tuple[float | None, float | None]:
     """Rate of the periodicity of ``x`` by its normalised autocorrelation [A], and its confidence.
 
@@ -130,6 +132,10 @@ def autocorrelation_rate(
         0/1 per sample, shape (M,): samples with weight 0 are left out (e.g. :func:`burst_mask`); each
         lag's sum is divided by the number of sample pairs it kept, so a masked stretch neither adds
         nor removes correlation. Lags with fewer than a fifth of the kept samples as pairs count as 0.
+    revise_lag : callable, optional
+        ``revise_lag(acf, lag, lo, hi)`` returns the lag to use instead of the chosen one (a lag of the
+        range ``[lo, hi]``), e.g. half of it when the chosen one is a subharmonic; the refinement and the
+        confidence are taken there.
 
     Returns
     -------
@@ -155,6 +161,8 @@ def autocorrelation_rate(
     lag = first_periodic_lag(normalised, lo, hi, fraction)
     if lag is None:
         return None, None
+    if revise_lag is not None:
+        lag = revise_lag(normalised, lag, lo, hi)
     fractional, height = parabolic_peak(normalised, lag)
     r = min(height, 1.0 - 1e-9)
     return 60.0 * fs / fractional, (float(20.0 * np.log10(r / (1.0 - r))) if r > 0 else None)
