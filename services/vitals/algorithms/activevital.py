@@ -253,6 +253,8 @@ class ActiveVital:
     harmonic of any heart above 80 bpm and attenuated it from about 65 bpm on (the 4th-order edge); the
     second derivative weighs that harmonic by 9, and without it a fast heart's period rests on its first
     two harmonics, whose peaks at T/2 multiples (1.5 T) and breathing's ringing it confuses more often.
+    The simulator's cardiac template has exactly three harmonics (our assumption, docs/simulator.md):
+    what the band gains on people depends on their chest's cardiac motion in 4-6 Hz.
     Measured (SIMULATED, development seeds, 12 subjects x 16 windows, every window, static / active;
     captured heart-branch windows replayed offline, and ``python -m activevital.benchmarks.heart_dev
     --variant 'periodicity_band_hz=[0.8, 4.0]'`` reproduces them): see docs/results.md's changelog."""
