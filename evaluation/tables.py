@@ -18,8 +18,9 @@ window of every method with its ungated estimate (the paper-comparable figure); 
 (``scoring = "gated"``) scores only the windows each method's own quality gate trusts, with that share
 (``coverage``) beside the MAE.
 
-Also measured: the share of heart-free control windows (the same static subjects with the heart
-removed, ``heart.present = false``) that pass each method's gate; the statistics table (the paper's
+Also measured: the share of heart-free control windows (the same subjects with the heart removed,
+``heart.present = false``; static over every window, active from the first hold, as the gates are
+calibrated) that pass each method's gate; the statistics table (the paper's
 Table 4: 30 recordings of 25 s in the active paradigm, our method, every recording scored); and the
 fast-breathing stress set (20-26 /min), reported without a target. Everything here is simulated and
 labelled with its seeds; report seeds (:mod:`activevital.evaluation.seeds`) are the default.
@@ -295,16 +296,25 @@ def _subject_task(args: tuple[Scenario, int, float, list[str], tuple[str, ...]])
     return out
 
 
-def _heart_free_task(args: tuple[Scenario, int, float, list[str]]) -> list[dict[str, Any]]:
-    """The static recording of one subject with no heart: each algorithm's HR qualities and gate passes."""
-    scenario, _, duration_s, names = args
-    rec = simulate(heart_free(static_scenario(scenario)), "static", duration_s)
+def _heart_free_task(args: tuple[Any, ...]) -> list[dict[str, Any]]:
+    """One subject with no heart, static (every window) or active (the windows from the first hold, as
+    the gates are calibrated): each algorithm's HR qualities and gate passes.
+
+    ``args``: ``(scenario, index, duration_s, names)`` or ``(..., paradigm)``; static when left out."""
+    scenario, _, duration_s, names = args[:4]
+    paradigm = args[4] if len(args) > 4 else "static"
+    if paradigm == "static":
+        rec = simulate(heart_free(static_scenario(scenario)), "static", duration_s)
+    else:
+        rec = simulate(heart_free(turned_scenario(scenario)), paradigm, duration_s + ALIGN_BUDGET_S)
+    start = measurement_start_s(rec)
     out = []
     for name in names:
-        estimates = run_chain(rec, name)
+        estimates = [e for e in run_chain(rec, name) if e.window_start_ns / 1e9 >= start - 1e-6]
         out.append(
             {
                 "algorithm": name,
+                "paradigm": paradigm,
                 "qualities_db": [e.hr_quality_db for e in estimates if e.hr_quality_db is not None],
                 "windows": len(estimates),
                 "passed": sum(1 for e in estimates if e.hr_valid),
@@ -433,17 +443,26 @@ def score_rows(
     return rows
 
 
-def heart_free_rows(batches: list[list[dict[str, Any]]], names: list[str]) -> list[dict[str, Any]]:
-    """Per algorithm: heart-free windows, how many passed its gate, and the 90th percentile quality."""
+def heart_free_rows(
+    batches: list[list[dict[str, Any]]], names: list[str], paradigm: str = "static"
+) -> list[dict[str, Any]]:
+    """Per algorithm, in one paradigm: heart-free windows, how many passed its gate, and the 90th
+    percentile quality."""
     rows = []
     for name in names:
-        chosen = [r for batch in batches for r in batch if r["algorithm"] == name]
+        chosen = [
+            r
+            for batch in batches
+            for r in batch
+            if r["algorithm"] == name and r.get("paradigm", "static") == paradigm
+        ]
         qualities = [q for r in chosen for q in r["qualities_db"]]
         windows = sum(r["windows"] for r in chosen)
         passed = sum(r["passed"] for r in chosen)
         rows.append(
             {
                 "algorithm": name,
+                "paradigm": paradigm,
                 "windows": windows,
                 "passed": passed,
                 "pass_rate": passed / windows if windows else None,
@@ -484,15 +503,17 @@ def run_tables(
 
     control = []
     if heart_free_control:
-        control = heart_free_rows(
-            _pool_map(
-                _heart_free_task,
-                [(s, seed + i, duration_s, names) for i, s in enumerate(scenarios)],
-                workers,
-                "heart-free",
-            ),
-            names,
+        batches = _pool_map(
+            _heart_free_task,
+            [
+                (s, seed + i, duration_s, names, p)
+                for p in ("static", "active")
+                for i, s in enumerate(scenarios)
+            ],
+            workers,
+            "heart-free",
         )
+        control = heart_free_rows(batches, names, "static") + heart_free_rows(batches, names, "active")
 
     fast_rows: list[dict[str, Any]] = []
     if fast_subjects > 0:
@@ -572,7 +593,7 @@ def check_targets(
         best[paradigm] = min(scored, key=lambda r: r["hr_mae_bpm"])["algorithm"] if scored else None
     active, proximity = row("active", "activevital", "all"), row("proximity", "activevital", "all")
     gated = {p: row(p, "activevital", "gated") for p in ("static", "active")}
-    ours_control = next((c for c in control if c["algorithm"] == "activevital"), {})
+    ours_control = [c for c in control if c["algorithm"] == "activevital"]
     return {
         "active_all_hr_mae_le_2_0_bpm": value(active, "hr_mae_bpm") <= 2.0,
         "active_all_bi_mae_le_0_12_s": value(active, "bi_mae_s") <= 0.12,
@@ -582,8 +603,8 @@ def check_targets(
         "gated_hr_mae_le_1_2_bpm_static_active": all(value(g, "hr_mae_bpm") <= 1.2 for g in gated.values()),
         "ours_best_hr_every_paradigm": all(b == "activevital" for b in best.values()),
         "proximity_hr_mae_ge_2x_active": value(proximity, "hr_mae_bpm") >= 2.0 * value(active, "hr_mae_bpm"),
-        "heart_free_pass_le_10pct": ours_control.get("pass_rate") is not None
-        and ours_control["pass_rate"] <= 0.10,
+        "heart_free_pass_le_10pct": bool(ours_control)
+        and all(c["pass_rate"] is not None and c["pass_rate"] <= 0.10 for c in ours_control),
         "statistics_br_mae_le_0_26": (statistics["br"]["mae"] or math.inf) <= 0.26,
         "statistics_hr_p95_le_4_65": (statistics["hr"]["p95"] or math.inf) <= 4.65,
         "best_hr_algorithm": best,
@@ -638,15 +659,16 @@ def markdown(
     if control:
         lines += [
             "",
-            "Heart-free control (static subjects, heart removed): windows passing each gate",
+            "Heart-free control (the same subjects, heart removed; static every window, active from the "
+            "first hold): windows passing each gate",
             "",
-            "| algorithm | passed | pass rate | quality P90 [dB] |",
-            "|---|---|---|---|",
+            "| paradigm | algorithm | passed | pass rate | quality P90 [dB] |",
+            "|---|---|---|---|---|",
         ]
         for c in control:
             lines.append(
-                f"| {c['algorithm']} | {c['passed']}/{c['windows']} | {_pct(c['pass_rate'])} | "
-                f"{_f(c['quality_p90_db'], 1)} |"
+                f"| {c.get('paradigm', 'static')} | {c['algorithm']} | {c['passed']}/{c['windows']} | "
+                f"{_pct(c['pass_rate'])} | {_f(c['quality_p90_db'], 1)} |"
             )
     if fast_rows:
         lines += [

@@ -34,8 +34,14 @@ def test_one_short_subject_gives_every_paradigm_algorithm_and_scoring_row(tmp_pa
     table = result["markdown"].splitlines()
     for p in tables.PARADIGMS:
         for a in names:
-            assert sum(line.startswith(f"| {p} | {a} |") for line in table) == 2
-    assert {c["algorithm"] for c in result["heart_free"]} == set(names)
+            # every-window and gated rows, and a heart-free row in static and active
+            expected = 3 if p in ("static", "active") else 2
+            assert sum(line.startswith(f"| {p} | {a} |") for line in table) == expected
+    assert {(c["paradigm"], c["algorithm"]) for c in result["heart_free"]} == {
+        (p, a) for p in ("static", "active") for a in names
+    }
+    for c in result["heart_free"]:
+        assert c["windows"] > 0 and 0 <= c["passed"] <= c["windows"]
     assert result["statistics"]["recordings"] == 0
     assert set(result["targets"]) >= {"active_all_hr_mae_le_2_0_bpm", "heart_free_pass_le_10pct"}
 
