@@ -451,10 +451,7 @@ def heart_free_rows(
     rows = []
     for name in names:
         chosen = [
-            r
-            for batch in batches
-            for r in batch
-            if r["algorithm"] == name and r.get("paradigm", "static") == paradigm
+            r for batch in batches for r in batch if r["algorithm"] == name and r["paradigm"] == paradigm
         ]
         qualities = [q for r in chosen for q in r["qualities_db"]]
         windows = sum(r["windows"] for r in chosen)
@@ -667,7 +664,7 @@ def markdown(
         ]
         for c in control:
             lines.append(
-                f"| {c.get('paradigm', 'static')} | {c['algorithm']} | {c['passed']}/{c['windows']} | "
+                f"| {c['paradigm']} | {c['algorithm']} | {c['passed']}/{c['windows']} | "
                 f"{_pct(c['pass_rate'])} | {_f(c['quality_p90_db'], 1)} |"
             )
     if fast_rows:

@@ -143,15 +143,15 @@ def test_a_period_of_two_beats_is_halved_when_the_spectrum_has_only_even_lines()
     lags = np.arange(40)
     acf = np.cos(2 * np.pi * lags / 11.43) * np.exp(-lags / 200.0)
     acf[22:25] += np.array([0.0, 0.3, 0.0])  # 2T made higher than T
-    freqs = np.linspace(0.0, 10.0, 2049)
+    t = np.arange(int(20 * FS)) / FS
 
     def lines(*hz: float) -> np.ndarray:
-        return sum(np.exp(-0.5 * ((freqs - f) / 0.01) ** 2) for f in hz) + 0.01
+        return sum(np.cos(2 * np.pi * f * t + f) for f in hz)
 
-    assert subharmonic_lag(acf, 23, 10, 25, freqs, lines(1.75, 3.5), FS, 1.6) == 11
-    assert subharmonic_lag(acf, 23, 10, 25, freqs, lines(0.87, 1.75, 2.6, 3.5), FS, 1.6) == 23
+    assert subharmonic_lag(acf, 23, 10, 25, lines(1.75, 3.5), FS, 1.6) == 11
+    assert subharmonic_lag(acf, 23, 10, 25, lines(0.87, 1.75, 2.6, 3.5), FS, 1.6) == 23
     # no autocorrelation peak near half the lag: nothing to move to
-    assert subharmonic_lag(np.cos(2 * np.pi * lags / 23.0), 23, 10, 25, freqs, lines(1.75), FS, 1.6) == 23
+    assert subharmonic_lag(np.cos(2 * np.pi * lags / 23.0), 23, 10, 25, lines(1.75), FS, 1.6) == 23
 
 
 def test_a_heart_free_chest_read_on_its_lowest_breath_harmonic_gets_no_quality() -> None:

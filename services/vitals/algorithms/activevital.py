@@ -24,7 +24,7 @@ from ..dsp.spectrum import (
 from ..quality import peak_to_floor_db
 from .bandpass import butter_bandpass
 from .base import AlgorithmResult, ChainParams, band_within_nyquist, breath_branch, check_inputs
-from .second_order_de import autocorrelation_rate, burst_mask, second_derivative
+from .second_order_de import autocorrelation_peaks, autocorrelation_rate, burst_mask, second_derivative
 
 __all__ = [
     "ActiveVital",
@@ -32,6 +32,7 @@ __all__ = [
     "on_breath_harmonic",
     "on_lowest_breath_harmonics",
     "scaled_taps",
+    "subharmonic_lag",
 ]
 
 
@@ -95,11 +96,11 @@ def subharmonic_lag(
     lag: int,
     lo: int,
     hi: int,
-    freqs: np.ndarray,
-    spectrum: np.ndarray,
+    x: np.ndarray,
     fs_hz: float,
     ratio: float,
     *,
+    nfft: int = 4096,
     search_hz: float = 0.05,
 ) -> int:
     """Half of ``lag`` when the chosen period is twice the heart's, else ``lag`` [A].
@@ -108,15 +109,17 @@ def subharmonic_lag(
     by more than 1 / peak_fraction the first-peak rule returns 2T, half the rate. The spectrum tells:
     at the rate ``f = fs / lag`` a heart at 2f has its lines on the even multiples (2f, 4f) and nothing
     at f and 3f, while a heart at f has its fundamental and 3rd harmonic there. So when the even lines
-    (each the spectrum's maximum within ``search_hz``) exceed ``ratio`` times the odd ones, the highest
-    autocorrelation peak within 1.5 lags of ``lag / 2`` in ``[lo, hi]`` is taken instead, the rule
-    :func:`choose_heart_peak` applies to the harmonic sum of step 6b. Without such a peak ``lag`` stays.
+    (each the maximum within ``search_hz`` of the magnitude spectrum of ``x``, the signal ``acf`` was
+    taken of, masked samples zeroed) exceed ``ratio`` times the odd ones, the highest autocorrelation
+    peak within 1.5 lags of ``lag / 2`` in ``[lo, hi]`` is taken instead, the rule
+    :func:`choose_heart_peak` applies to the harmonic sum of step 6b. Without such a peak ``lag`` stays
+    (and no spectrum is computed).
     """
-    lags = np.arange(lo, hi + 1)
-    peaks = lags[(acf[lags] > acf[lags - 1]) & (acf[lags] >= acf[lags + 1]) & (acf[lags] > 0)]
+    peaks = autocorrelation_peaks(acf, lo, hi)
     near = peaks[np.abs(peaks - lag / 2.0) <= 1.5]
     if near.size == 0:
         return lag
+    freqs, spectrum = magnitude_spectrum(x - np.mean(x), fs_hz, nfft)
     f0 = fs_hz / lag
 
     def line(f_hz: float) -> float:
@@ -190,10 +193,9 @@ class ActiveVital:
        flag ``breath_harmonic``, when the rate lies within 3 bpm of the lowest respiration harmonic
        inside the heart band (:func:`on_lowest_breath_harmonics`, with the window's breathing rate):
        there heart-free windows find their period, so the gate, calibrated on them, had to sit high
-       enough to keep them out and failed half of the true heart windows with them. Measured by quality
-       alone on captured windows (SIMULATED; gate at the 90th percentile of dev 1000's heart-free
-       windows, 12 subjects, static / active): the gate -0.23 -> -4.44 dB; coverage and gated MAE on
-       dev 1000, 1100, 1800, 1900 (chosen on) and 1910, 1920 (checked) in docs/results.md.
+       enough to keep them out and failed half of the true heart windows with them. Our gate went
+       -0.2 -> -1.6 dB with the rule (``activevital bench gates``, dev 1000); coverage and gated MAE on
+       dev 1000, 1100, 1800, 1900 (chosen on) and 1910, 1920 (checked) are in docs/results.md.
        Why: with breathing at 8-20 /min its 4th-15th harmonics tile the heart band with lines as
        strong as a 0.1-0.2 mm heartbeat, so any spectral line search (the paper's centroid, 6b)
        often lands on one; their comb repeats only every breath (3-7 s),
@@ -384,10 +386,11 @@ class ActiveVital:
         if self.gain_window_s > 0:
             accel = moving_rms_normalised(accel, fs_hz, self.gain_window_s)
         kept = accel if weights is None else accel * weights
-        freqs, spectrum = magnitude_spectrum(kept - np.mean(kept), fs_hz, self.params.nfft)
 
         def halve_a_subharmonic(acf: np.ndarray, lag: int, lo: int, hi: int) -> int:
-            return subharmonic_lag(acf, lag, lo, hi, freqs, spectrum, fs_hz, self.subharmonic_ratio)
+            return subharmonic_lag(
+                acf, lag, lo, hi, kept, fs_hz, self.subharmonic_ratio, nfft=self.params.nfft
+            )
 
         return autocorrelation_rate(
             accel,

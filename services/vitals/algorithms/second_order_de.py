@@ -12,7 +12,14 @@ from ..dsp.spectrum import parabolic_peak
 from .bandpass import bandpass_breath, butter_bandpass
 from .base import AlgorithmResult, ChainParams, band_within_nyquist, check_inputs
 
-__all__ = ["SecondOrderDE", "autocorrelation_rate", "burst_mask", "first_periodic_lag", "second_derivative"]
+__all__ = [
+    "SecondOrderDE",
+    "autocorrelation_peaks",
+    "autocorrelation_rate",
+    "burst_mask",
+    "first_periodic_lag",
+    "second_derivative",
+]
 
 # Noise-robust second-derivative stencil over 7 points (Holoborodko's form):
 # [(x_{k+3} + x_{k-3}) + 2 (x_{k+2} + x_{k-2}) - (x_{k+1} + x_{k-1}) - 4 x_k] / (16 T^2).
@@ -44,6 +51,13 @@ def second_derivative(x: np.ndarray, fs: float) -> np.ndarray:
     return np.convolve(x, _STENCIL, mode="valid") * fs * fs
 
 
+def autocorrelation_peaks(acf: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """The lags in ``[lo, hi]`` where ``acf`` has a local maximum above zero (a lower neighbour on each
+    side, the lag just outside the range counting as one) [A], ascending; ``1 <= lo <= hi < len - 1``."""
+    lags = np.arange(lo, hi + 1)
+    return lags[(acf[lags] > acf[lags - 1]) & (acf[lags] >= acf[lags + 1]) & (acf[lags] > 0)]
+
+
 def first_periodic_lag(acf: np.ndarray, lo: int, hi: int, fraction: float) -> int | None:
     """The first local maximum of ``acf`` in lags ``[lo, hi]`` that reaches ``fraction`` of their maximum.
 
@@ -71,8 +85,7 @@ def first_periodic_lag(acf: np.ndarray, lo: int, hi: int, fraction: float) -> in
         raise ValueError(f"lag range [{lo}, {hi}] must lie inside 1 .. {acf.size - 2}")
     if not 0 < fraction <= 1:
         raise ValueError(f"fraction must be in (0, 1], got {fraction}")
-    lags = np.arange(lo, hi + 1)
-    peaks = lags[(acf[lags] > acf[lags - 1]) & (acf[lags] >= acf[lags + 1]) & (acf[lags] > 0)]
+    peaks = autocorrelation_peaks(acf, lo, hi)
     if peaks.size == 0:
         return None
     best = float(acf[peaks].max())
