@@ -145,7 +145,9 @@ def fake_realsense(width: int, height: int) -> types.ModuleType:
             first_depth_sensor=lambda: types.SimpleNamespace(get_depth_scale=lambda: 0.0010000000474974513)
         ),
         get_stream=lambda stream: types.SimpleNamespace(
-            as_video_stream_profile=lambda: types.SimpleNamespace(get_intrinsics=lambda: intrinsics)
+            as_video_stream_profile=lambda: types.SimpleNamespace(
+                get_intrinsics=lambda: intrinsics, fps=lambda: 30
+            )
         ),
     )
     frames = types.SimpleNamespace(

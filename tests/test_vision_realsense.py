@@ -22,8 +22,13 @@ from activevital.services.vision.cameras.realsense import RealSenseCamera, RealS
 
 from .test_vision_cameras import fake_realsense
 
+# The pipeline repeats a frame set per stream: (colour, depth) timestamps in ms.
+_SETS = ((100.0, 100.0), (100.0, 100.0), (133.3, 133.3), (166.6, 166.6))
 
-def _stand_in(width: int = 64, height: int = 48, advanced_enabled: bool = True) -> types.ModuleType:
+
+def _stand_in(
+    width: int = 64, height: int = 48, advanced_enabled: bool = True, sets=_SETS
+) -> types.ModuleType:
     rs = fake_realsense(width, height)
     calls: list[tuple] = []
     rs.calls = calls
@@ -66,16 +71,16 @@ def _stand_in(width: int = 64, height: int = 48, advanced_enabled: bool = True) 
     # Depth with a hole, so that hole filling shows in the result.
     depth = np.full((height, width), 950, np.uint16)
     depth[5:9, 5:9] = 0
-    stamps = iter([100.0, 100.0, 133.3, 166.6])  # the pipeline repeats a frame set per stream
+    stamps = iter(sets)
 
     def frames():
-        stamp = next(stamps, None)
-        if stamp is None:
+        pair = next(stamps, None)
+        if pair is None:
             return None
         color = np.full((height, width, 3), 7, np.uint8)
         return types.SimpleNamespace(
-            get_color_frame=lambda: realsense_frame(color, stamp),
-            get_depth_frame=lambda: realsense_frame(depth, stamp),
+            get_color_frame=lambda: realsense_frame(color, pair[0]),
+            get_depth_frame=lambda: realsense_frame(depth, pair[1]),
         )
 
     from .test_vision_cameras import _Frame as realsense_frame
@@ -93,7 +98,9 @@ def _stand_in(width: int = 64, height: int = 48, advanced_enabled: bool = True) 
     profile = types.SimpleNamespace(
         get_device=lambda: device,
         get_stream=lambda stream: types.SimpleNamespace(
-            as_video_stream_profile=lambda: types.SimpleNamespace(get_intrinsics=lambda: intrinsics)
+            as_video_stream_profile=lambda: types.SimpleNamespace(
+                get_intrinsics=lambda: intrinsics, fps=lambda: 30
+            )
         ),
     )
 
@@ -207,6 +214,29 @@ def test_playback_goes_through_the_same_pipeline_and_ends(monkeypatch, tmp_path:
     assert not [c for c in rs.calls if c[0] in ("enable_stream", "sensor_option")]
     assert [c.stamp_ns for c in captures] == [100_000_000, 133_300_000, 166_600_000]
     assert all(c.depth_u16[6, 6] == 1 for c in captures)
+
+
+def test_colour_waits_for_the_depth_of_its_own_moment(monkeypatch, tmp_path: Path) -> None:
+    """A frame set filled with the other stream's last frame is not a pair (half a period apart)."""
+    sets = ((100.0, 100.0), (133.3, 100.0), (133.3, 133.3), (166.6, 199.9), (199.9, 199.9))
+    rs = _stand_in(sets=sets)
+    monkeypatch.setitem(sys.modules, "pyrealsense2", rs)
+    bag = tmp_path / "session.bag"
+    bag.write_bytes(b"#ROSBAG V2.0\n")
+    with RealSenseCamera(options=RealSenseSettings(playback=bag, real_time=False)) as camera:
+        captures = []
+        while (capture := camera.read()) is not None:
+            captures.append(capture)
+    # 133.3 waits for its own depth; 166.6 never gets one and is dropped.
+    assert [c.stamp_ns for c in captures] == [100_000_000, 133_300_000, 199_900_000]
+
+
+def test_a_live_camera_whose_streams_never_pair_is_an_error(monkeypatch) -> None:
+    sets = [(100.0 + 33.3 * i, 80.0 + 33.3 * i) for i in range(100)]  # depth always 20 ms early
+    rs = _stand_in(sets=sets)
+    monkeypatch.setitem(sys.modules, "pyrealsense2", rs)
+    with RealSenseCamera() as camera, pytest.raises(DriverError, match="not synchronised"):
+        camera.read()
 
 
 # ---------------------------------------------------------------------------------------------

@@ -50,6 +50,8 @@ Filter = Literal["spatial", "temporal", "hole_filling"]
 Preset = Literal["none", "default", "hand", "high_accuracy", "high_density", "medium_density"]
 HOLE_FILLING_MODES = {"fill_from_left": 0, "farthest_from_around": 1, "nearest_from_around": 2}
 RECORDING_SUFFIXES = (".bag", ".db3")
+# A live camera whose colour and depth never meet is misconfigured: two seconds of unpaired sets at 30 Hz.
+UNPAIRED_LIMIT = 60
 
 
 class RealSenseSettings(BaseModel):
@@ -130,6 +132,8 @@ class RealSenseCamera:
         self._filters: list[Any] = []
         self._info: CameraInfo | None = None
         self._last_color_stamp: float | None = None
+        self._unpaired = 0
+        self._pair_tolerance_ms = 0.0
         self._json_text = self._check_files()
 
     def _check_files(self) -> str | None:
@@ -194,7 +198,11 @@ class RealSenseCamera:
             depth_sensor = device.first_depth_sensor()
             self._apply_settings(rs, device, depth_sensor)
             depth_scale = float(depth_sensor.get_depth_scale())
-            intrinsics = profile.get_stream(rs.stream.color).as_video_stream_profile().get_intrinsics()
+            color_profile = profile.get_stream(rs.stream.color).as_video_stream_profile()
+            intrinsics = color_profile.get_intrinsics()
+            # librealsense's syncer calls two frames one moment when their timestamps differ by less
+            # than half the slower stream's period; the driver holds its pairs to the same rule.
+            self._pair_tolerance_ms = 500.0 / float(color_profile.fps())
             self._info = CameraInfo(
                 header=Header(stamp_ns=0, frame_id="camera_optical"),
                 width=int(intrinsics.width),
@@ -216,6 +224,7 @@ class RealSenseCamera:
         self._align = rs.align(rs.stream.color)
         self._filters = self._make_filters(rs)
         self._last_color_stamp = None
+        self._unpaired = 0
 
     def _apply_settings(self, rs: Any, device: Any, depth_sensor: Any) -> None:
         o = self.options
@@ -282,10 +291,21 @@ class RealSenseCamera:
                     continue  # a recording may start with one stream before the other
                 raise DriverError("RealSense frame set lacks colour or depth")
             stamp = float(color.get_timestamp())
-            # The pipeline hands out a frame set whenever either stream has a new frame; a colour
-            # frame already sent is not sent again.
+            # The pipeline hands out a frame set whenever either stream has a new frame, filling the
+            # other stream with its last frame: a colour frame already sent is not sent again, and
+            # one beside the depth of another moment waits for its own (or is dropped).
             if stamp == self._last_color_stamp:
                 continue
+            if abs(float(depth.get_timestamp()) - stamp) >= self._pair_tolerance_ms:
+                self._unpaired += 1
+                if not self.is_playback and self._unpaired > UNPAIRED_LIMIT:
+                    raise DriverError(
+                        f"RealSense delivered {self._unpaired} frame sets in a row whose colour and depth "
+                        f"are more than {self._pair_tolerance_ms:.1f} ms apart: the streams are not "
+                        "synchronised (same rate for both, global time on, or inter-camera sync)"
+                    )
+                continue
+            self._unpaired = 0
             self._last_color_stamp = stamp
             break
         for f in self._filters:
