@@ -47,6 +47,7 @@ __all__ = [
     "evaluate",
     "evaluate_against_events",
     "evaluate_against_reference",
+    "hr_scored_windows",
     "match_intervals",
     "merge_peaks",
     "reference_hr_bpm",
@@ -414,6 +415,38 @@ def bi_errors_with_misses(
     return np.asarray(errors, dtype=np.float64), missed, extra
 
 
+def _hr_considered(
+    estimates: Sequence[VitalsEstimate], start_s: float, hr_windows: int
+) -> list[VitalsEstimate]:
+    """The first ``hr_windows`` windows starting at or after ``start_s``, in time order."""
+    ordered = sorted(estimates, key=lambda e: e.window_start_ns)
+    return [e for e in ordered if e.window_start_ns / _NS >= start_s - 1e-6][:hr_windows]
+
+
+def hr_scored_windows(
+    estimates: Sequence[VitalsEstimate],
+    truths: Sequence[SimTruth],
+    *,
+    start_s: float = 0.0,
+    hr_windows: int = 16,
+) -> list[tuple[VitalsEstimate, float]]:
+    """The windows :func:`score_paper_protocol` scores for HR, in time order, each with its reference [bpm].
+
+    The first ``hr_windows`` windows starting at or after ``start_s``; of those, the ones with a reference
+    (:func:`reference_hr_bpm` of the true beats inside, else the mean true HR over the window).
+    """
+    stamps, hr_truth, _, beats, _ = _truth_series(truths)
+    out = []
+    for e in _hr_considered(estimates, start_s, hr_windows):
+        start, end = e.window_start_ns / _NS, e.window_end_ns / _NS
+        ref = reference_hr_bpm(beats, start, end)
+        if ref is None:
+            ref = _mean_in(stamps, hr_truth, start, end)
+        if ref is not None:
+            out.append((e, ref))
+    return out
+
+
 def score_paper_protocol(
     estimates: Sequence[VitalsEstimate],
     truths: Sequence[SimTruth],
@@ -436,18 +469,12 @@ def score_paper_protocol(
     """
     if scoring not in ("all", "gated"):
         raise ValueError(f"scoring must be 'all' or 'gated', got {scoring!r}")
-    stamps, hr_truth, _, beats, breaths = _truth_series(truths)
+    _, _, _, _, breaths = _truth_series(truths)
     ordered = sorted(estimates, key=lambda e: e.window_start_ns)
-    considered = [e for e in ordered if e.window_start_ns / _NS >= start_s - 1e-6][:hr_windows]
+    considered = _hr_considered(estimates, start_s, hr_windows)
     hr_errors: list[float] = []
     missing = 0
-    for e in considered:
-        start, end = e.window_start_ns / _NS, e.window_end_ns / _NS
-        ref = reference_hr_bpm(beats, start, end)
-        if ref is None:
-            ref = _mean_in(stamps, hr_truth, start, end)
-        if ref is None:
-            continue
+    for e, ref in hr_scored_windows(estimates, truths, start_s=start_s, hr_windows=hr_windows):
         if scoring == "gated":
             if e.hr_valid and e.hr_bpm is not None:
                 hr_errors.append(e.hr_bpm - ref)

@@ -58,3 +58,30 @@ def test_one_subject_scores_every_window_of_each_variant(capsys) -> None:
     assert all(r["windows"] == 16 and r["paradigm"] == "static" for r in rows.values())
     assert rows["as is"]["hr_mae_all_bpm"] < rows["gain_window_s=0"]["hr_mae_all_bpm"]
     assert out["seeds"] == {"subjects": 1800, "set": "development"}
+
+
+@pytest.mark.slow
+def test_a_cache_replays_the_same_scores_without_simulating_until_the_sources_change(
+    tmp_path, monkeypatch
+) -> None:
+    from activevital.evaluation import tables
+
+    variants = {"gain_window_s=0": {"gain_window_s": 0}}
+    first = heart_dev.run(1800, 6, ["static"], variants, only=[5], cache=tmp_path)
+    assert first["replayed"] == 0 and first["recordings"] == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["heart-dev-1800-6-static-5.npz"]
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("simulated although the cache holds this recording")
+
+    monkeypatch.setattr(tables, "simulate", no_simulation)
+    again = heart_dev.run(1800, 6, ["static"], variants, only=[5], cache=tmp_path)
+    assert again["replayed"] == 1
+    assert again["rows"] == first["rows"]  # every per-subject and pooled figure, to the digit
+    # the variant still changes what the replay scores: the gain's subject is worse without it
+    rows = {r["variant"]: r for r in again["rows"]}
+    assert rows["as is"]["hr_mae_all_bpm"] < rows["gain_window_s=0"]["hr_mae_all_bpm"]
+
+    monkeypatch.setattr(heart_dev, "sources_digest", lambda: "another simulator")
+    with pytest.raises(AssertionError, match="simulated although"):
+        heart_dev.run(1800, 6, ["static"], variants, only=[5], cache=tmp_path)
