@@ -1,15 +1,22 @@
-"""``activevital bench gates``: each algorithm's HR gate from heart-free control windows (development seeds).
+"""``activevital bench gates``: each algorithm's HR gates from heart-free control windows (development seeds).
 
-The gate rule of :data:`activevital.services.vitals.quality.HR_QUALITY_THRESHOLDS`: simulate the
-subjects with every cardiac motion removed (``heart.present = false``), static and active, run every
-algorithm over the measurement span (from the first hold in active), and take the 90th percentile of
-each algorithm's HR quality over every window of each paradigm; the higher of the two, rounded up to
-0.1 dB, is the gate, so that at most 10 % of heart-free windows pass in either paradigm. (Until the
-fourteenth report run the two paradigms were pooled: the static 90th percentile sat above the pooled
-one, and the report's static heart-free control passed 12.5 % of its windows under it.) 16 subjects:
-with 8, the static 90th percentile of our chain moved by 1.2 dB between development seeds 1000 and
-1100. The JSON prints, per algorithm, the pooled, static and active 90th percentiles, the proposed
-threshold, the one in force and the pass rate of the one in force, pooled and per paradigm.
+The gate rule of :data:`activevital.services.vitals.quality.HR_QUALITY_THRESHOLDS` (a radar on a fixed
+mount) and :data:`~activevital.services.vitals.quality.HR_QUALITY_THRESHOLDS_ON_ARM` (a radar on the
+arm): simulate the subjects with every cardiac motion removed (``heart.present = false``), static (the
+fixed mount) and active (the arm, from its first hold), run every algorithm over the measurement span,
+and take the 90th percentile of each algorithm's HR quality over every window of each paradigm,
+rounded up to 0.1 dB: the static one is the fixed mount's gate, the active one the arm's, so that at
+most 10 % of heart-free windows pass in either paradigm. The pipeline knows which gate holds from the
+arm states it is handed (a fixed mount publishes none).
+
+Until the fourteenth report run both paradigms were pooled (the static 90th percentile sat above the
+pooled one, and the report's static heart-free control passed 12.5 % of its windows under it); from
+then until the eighteenth the higher of the two served both mounts, and on the arm, where heart-free
+windows look less periodic (the arm's residual jitter), it passed 1-2 % of them and failed true heart
+windows with them (docs/results.md). 16 subjects: with 8, the static 90th percentile of our chain moved
+by 1.2 dB between development seeds 1000 and 1100. The JSON prints, per algorithm, the pooled, static
+and active 90th percentiles, the proposed gates, the ones in force and the pass rates of the ones in
+force, per paradigm (each under its mount's gate) and pooled.
 
 Only development seeds are accepted: a gate read off report data would flatter every figure after it.
 """
@@ -35,7 +42,7 @@ from activevital.evaluation.tables import (
     turned_scenario,
 )
 from activevital.services.vitals import algorithms
-from activevital.services.vitals.quality import HR_QUALITY_THRESHOLDS
+from activevital.services.vitals.quality import HR_QUALITY_THRESHOLDS, HR_QUALITY_THRESHOLDS_ON_ARM
 from activevital.sim.scenario import random_scenarios
 
 DEFAULT_SUBJECTS = 16
@@ -59,6 +66,10 @@ def _task(args: tuple[Any, int, str, float, list[str]]) -> dict[str, Any]:
 
 def _p90(values: list[float]) -> float | None:
     return float(np.percentile(values, PERCENTILE)) if values else None
+
+
+def _rounded_up(value: float | None) -> float | None:
+    return math.ceil(value * 10.0 - 1e-9) / 10.0 if value is not None else None
 
 
 def _pass_rate(qualities: list[float | None], threshold: float | None) -> float | None:
@@ -104,8 +115,11 @@ def run_gates(
         }
         every = per["static"] + per["active"]
         p90 = {p: _p90([q for q in per[p] if q is not None]) for p in per}
-        highest = max((v for v in p90.values() if v is not None), default=None)
-        in_force = HR_QUALITY_THRESHOLDS.get(name)
+        fixed, arm = HR_QUALITY_THRESHOLDS.get(name), HR_QUALITY_THRESHOLDS_ON_ARM.get(name)
+        static_rate, active_rate = _pass_rate(per["static"], fixed), _pass_rate(per["active"], arm)
+        passed = [
+            r * len(per[p]) for r, p in ((static_rate, "static"), (active_rate, "active")) if r is not None
+        ]
         rows.append(
             {
                 "algorithm": name,
@@ -113,11 +127,13 @@ def run_gates(
                 "p90_pooled_db": _p90([q for q in every if q is not None]),
                 "p90_static_db": p90["static"],
                 "p90_active_db": p90["active"],
-                "proposed_db": math.ceil(highest * 10.0 - 1e-9) / 10.0 if highest is not None else None,
-                "in_force_db": in_force,
-                "pass_rate_in_force": _pass_rate(every, in_force),
-                "pass_rate_in_force_static": _pass_rate(per["static"], in_force),
-                "pass_rate_in_force_active": _pass_rate(per["active"], in_force),
+                "proposed_fixed_db": _rounded_up(p90["static"]),
+                "proposed_arm_db": _rounded_up(p90["active"]),
+                "in_force_fixed_db": fixed,
+                "in_force_arm_db": arm,
+                "pass_rate_in_force": sum(passed) / len(every) if every and len(passed) == 2 else None,
+                "pass_rate_in_force_static": static_rate,
+                "pass_rate_in_force_active": active_rate,
             }
         )
     return {
@@ -127,8 +143,8 @@ def run_gates(
         "seeds": {"subjects": seed, "set": seed_set(seed)},
         "subjects": subjects,
         "duration_s": duration_s,
-        "rule": f"the higher of the static and the active {PERCENTILE:g}th percentile of heart-free HR quality, "
-        "rounded up to 0.1 dB",
+        "rule": f"per mount, the {PERCENTILE:g}th percentile of heart-free HR quality rounded up to 0.1 dB: "
+        "static for a fixed mount, active for the arm",
         "rows": rows,
         "seconds": round(time.monotonic() - started, 1),
     }

@@ -35,7 +35,8 @@ pytestmark = pytest.mark.slow
 # passing 2 %; active 3.07 bpm, gated 0.20 bpm at 44 %; bounds unchanged. After the lowest-breath-
 # harmonic rule and its gate (-0.2 -> -1.6 dB, 2026-12-22): gated static 0.22 bpm at 73 %, active
 # 0.25 bpm at 56 %, heart-free windows passing 2 %; every-window figures unchanged. The subharmonic
-# halving of step 6a's period (2026-12-22) changed none of these.
+# halving of step 6a's period (2026-12-22) changed none of these. The arm's own gate (2026-12-24, ours
+# -1.6 -> -5.3 dB on the arm): active gated 0.32 bpm at 75 %; everything else unchanged.
 HR_ALL_BOUND_BPM = 7.5
 BI_ALL_BOUND_S = 0.15
 GATED_COVERAGE_MIN = 0.45

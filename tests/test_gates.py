@@ -11,7 +11,7 @@ import pytest
 
 from activevital.common.errors import ConfigError
 from activevital.evaluation import gates
-from activevital.services.vitals.quality import HR_QUALITY_THRESHOLDS
+from activevital.services.vitals.quality import HR_QUALITY_THRESHOLDS, HR_QUALITY_THRESHOLDS_ON_ARM
 
 
 def test_a_gate_is_never_calibrated_on_report_seeds_or_unknown_algorithms() -> None:
@@ -28,10 +28,13 @@ def test_the_proposed_gate_passes_at_most_a_tenth_of_heart_free_windows() -> Non
     assert [r["algorithm"] for r in result["rows"]] == ["activevital", "bandpass"]
     for row in result["rows"]:
         assert row["windows"] > 10
+        for paradigm, mount in (("static", "fixed"), ("active", "arm")):
+            p90 = row[f"p90_{paradigm}_db"]
+            assert p90 <= row[f"proposed_{mount}_db"] < p90 + 0.1 + 1e-9
         highest = max(row["p90_static_db"], row["p90_active_db"])
-        assert highest <= row["proposed_db"] < highest + 0.1 + 1e-9
         assert min(row["p90_static_db"], row["p90_active_db"]) <= row["p90_pooled_db"] <= highest
-        assert row["in_force_db"] == HR_QUALITY_THRESHOLDS[row["algorithm"]]
+        assert row["in_force_fixed_db"] == HR_QUALITY_THRESHOLDS[row["algorithm"]]
+        assert row["in_force_arm_db"] == HR_QUALITY_THRESHOLDS_ON_ARM[row["algorithm"]]
         rates = [row[f"pass_rate_in_force{k}"] for k in ("", "_static", "_active")]
         assert all(0.0 <= r <= 1.0 for r in rates)
         assert min(rates[1:]) <= rates[0] <= max(rates[1:])

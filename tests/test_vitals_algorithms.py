@@ -33,7 +33,11 @@ from activevital.services.vitals.algorithms.second_order_de import (
 )
 from activevital.services.vitals.algorithms.ti import TI, remove_impulses
 from activevital.services.vitals.dsp.hampel import hampel
-from activevital.services.vitals.quality import HR_QUALITY_THRESHOLDS, hr_quality_threshold
+from activevital.services.vitals.quality import (
+    HR_QUALITY_THRESHOLDS,
+    HR_QUALITY_THRESHOLDS_ON_ARM,
+    hr_quality_threshold,
+)
 
 FS = 20.0
 WAVELENGTH = 4.96e-3
@@ -56,9 +60,10 @@ def test_registry_lists_every_algorithm_and_refuses_unknown_names() -> None:
         algorithms.get("music")
 
 
-def test_every_algorithm_has_its_own_hr_gate() -> None:
-    assert set(HR_QUALITY_THRESHOLDS) == set(NAMES)
+def test_every_algorithm_has_its_own_hr_gate_on_each_mount() -> None:
+    assert set(HR_QUALITY_THRESHOLDS) == set(HR_QUALITY_THRESHOLDS_ON_ARM) == set(NAMES)
     assert hr_quality_threshold("ti") == HR_QUALITY_THRESHOLDS["ti"]
+    assert hr_quality_threshold("ti", "arm") == HR_QUALITY_THRESHOLDS_ON_ARM["ti"]
     with pytest.raises(KeyError, match="music"):
         hr_quality_threshold("music")
 

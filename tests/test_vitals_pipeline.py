@@ -380,6 +380,45 @@ def test_each_algorithm_is_gated_by_its_own_threshold_unless_the_setting_overrid
     assert all(e.hr_valid for e in estimates(hr_min_quality_db=min(qualities) - 1.0))
 
 
+def test_a_radar_on_the_arm_takes_the_arm_gate_and_a_fixed_mount_the_fixed_one(
+    recording, monkeypatch
+) -> None:
+    """Arm states in the window (or the one before it) select ``HR_QUALITY_THRESHOLDS_ON_ARM``."""
+    from activevital.common.messages import ArmState, Header
+    from activevital.services.vitals import quality
+
+    config, frames = recording
+    name = "second-order-de"  # no ego-motion step: the arm states change nothing but the gate
+
+    def estimates(arm: bool) -> list:
+        pipeline = VitalsPipeline(VitalsSettings(algorithm=name))
+        pipeline.set_config(config)
+        out = []
+        for frame in frames:
+            if arm:
+                stamp = frame.header.stamp_ns
+                pipeline.push_context(
+                    ArmState(
+                        header=Header(stamp_ns=stamp, frame_id="base"),
+                        position_m=(0.0, 0.0, 0.5),
+                        yaw_rad=0.0,
+                        pitch_rad=0.0,
+                    )
+                )
+            out += [e for e, _ in pipeline.push_frame(frame)]
+        return out
+
+    qualities = [e.hr_quality_db for e in estimates(arm=False)]
+    monkeypatch.setitem(quality.HR_QUALITY_THRESHOLDS, name, max(qualities) + 1.0)
+    monkeypatch.setitem(quality.HR_QUALITY_THRESHOLDS_ON_ARM, name, min(qualities) - 1.0)
+    fixed, on_arm = estimates(arm=False), estimates(arm=True)
+    assert [e.hr_quality_db for e in on_arm] == qualities  # the same windows, only the gate differs
+    assert not any(e.hr_valid for e in fixed)
+    assert all(e.hr_valid for e in on_arm)
+    with pytest.raises(ValueError, match="mount"):
+        quality.hr_quality_threshold(name, "tripod")  # type: ignore[arg-type]
+
+
 class Recorder:
     """Wraps the pipeline's algorithm and keeps the stamps it was given, and its resets."""
 

@@ -111,8 +111,8 @@ class VitalsSettings(BaseModel):
     )
     hr_min_quality_db: float | None = Field(
         default=None,
-        description="[dB] HR quality needed for hr_valid; None: the algorithm's own threshold "
-        "(quality.HR_QUALITY_THRESHOLDS)",
+        description="[dB] HR quality needed for hr_valid; None: the algorithm's own threshold for "
+        "its mount (quality.HR_QUALITY_THRESHOLDS fixed, HR_QUALITY_THRESHOLDS_ON_ARM with arm states)",
     )
     br_min_quality_db: float = Field(
         default=6.0, description="[dB] respiration peak-to-floor needed for br_valid"
@@ -347,6 +347,8 @@ class VitalsPipeline:
         self._statuses: list[tuple[int, bool]] = []
         # (stamp, x, y, z, yaw, pitch) of the arm's reported poses, for the ego-motion correction
         self._arm_poses: list[tuple[int, float, float, float, float, float]] = []
+        # stamps of every arm state, whatever the chain: a radar on an arm takes the arm's HR gate
+        self._arm_stamps: list[tuple[int]] = []
         self._ego = self.settings.ego_motion and bool(getattr(self.algorithm, "uses_ego_motion", False))
         self._imu = self.settings.mount_imu and bool(getattr(self.algorithm, "uses_mount_imu", False))
         self._tracker = ChestBinTracker(
@@ -418,10 +420,12 @@ class VitalsPipeline:
         """Record the arm's reported radar pose: with ``ego_motion`` on, a chain that uses it (ours) gets
         each window's slow arm motion along the line of sight (:mod:`.dsp.egomotion`)."""
         self.counters["arm_states"] += 1
-        if not self._ego:
-            return
         stamp = state.header.stamp_ns
         self._note_late(stamp)
+        bisect.insort(self._arm_stamps, (stamp,))
+        self._prune(self._arm_stamps)
+        if not self._ego:
+            return
         x, y, z = state.position_m
         bisect.insort(self._arm_poses, (stamp, x, y, z, state.yaw_rad, state.pitch_rad))
         self._prune(self._arm_poses)
@@ -689,6 +693,13 @@ class VitalsPipeline:
         hi = bisect.bisect_right(self._statuses, (end_ns - self._guard_ns, True))
         return any(moving for _, moving in self._statuses[lo:hi])
 
+    def _on_arm(self, begin_ns: int, end_ns: int) -> bool:
+        """True when the radar is on an arm: an arm state came within the window or the one before it
+        (up to the context guard, as every context). A fixed mount publishes none."""
+        hi = bisect.bisect_right(self._arm_stamps, (end_ns - self._guard_ns,))
+        lo = bisect.bisect_left(self._arm_stamps, (begin_ns - self._window_ns,))
+        return hi > lo
+
     def _ego_motion(self, stamps: np.ndarray, end_ns: int) -> np.ndarray | None:
         """[m] The arm's slow motion toward the chest over ``stamps`` (None: off, or no poses to tell).
 
@@ -819,7 +830,7 @@ class VitalsPipeline:
             heart_mm = result.heart_mm.astype(np.float32)
         hr_gate = s.hr_min_quality_db
         if hr_gate is None:
-            hr_gate = hr_quality_threshold(s.algorithm)
+            hr_gate = hr_quality_threshold(s.algorithm, "arm" if self._on_arm(begin_ns, end_ns) else "fixed")
         hr_ok = hr is not None and hr_quality is not None and hr_quality >= hr_gate
         br_ok = br is not None and br_quality is not None and br_quality >= s.br_min_quality_db
         if result is not None and (not hr_ok or not br_ok):

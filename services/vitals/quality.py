@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from enum import IntFlag
+from typing import Literal
 
 import numpy as np
 
 __all__ = [
     "HR_MAX_JUMP_BPM",
     "HR_QUALITY_THRESHOLDS",
+    "HR_QUALITY_THRESHOLDS_ON_ARM",
     "FrameDefect",
     "adc_rails",
     "band_energy_ratio_db",
@@ -27,21 +29,36 @@ HR_QUALITY_THRESHOLDS: dict[str, float] = {
     "ti": 1.1,
 }
 """[dB] per algorithm: the HR quality (``AlgorithmResult.hr_quality_db``, each algorithm's own figure, see
-its class) at or above which a window's HR is valid. Each is the higher of its algorithm's static and
-active 90th percentiles of quality on heart-free control windows (``heart.present = false``) of the
-measurement span, rounded up to 0.1 dB, so that at most 10 % of them pass in either paradigm:
-``activevital bench gates --workers 2 --json`` (SIMULATED, development seed 1000, 16 subjects x 75 s per
-paradigm, each subject's yaw drawn from its own seed, each radar frame at the arm's pose at its own
-stamp, the controller's hold hysteresis, our heart branch turned back by the radar board's IMU
-(over-subtraction 2), with the moving-RMS gain, the 0.8-6.0 Hz band and the lowest-breath-harmonic rule
-of step 6a; 84 s, ours again after the rule with ``--algorithm activevital``, 92 s). Pooled / static /
-active: activevital -2.66 / -1.63 / -5.39 (-1.51 / -0.26 / -3.60 before the rule), activevital-paper 12.62 / 12.90 / 12.32,
-second-order-de -6.79 / -5.92 / -8.12, bandpass 18.53 / 18.63 / 18.21, scattering-model 16.52 / 16.84 /
-15.88, ti 1.01 / 1.08 / 0.78 dB. Until the fourteenth report run the rule took the pooled 90th
-percentile of 8 subjects (docs/results.md). The figures differ in kind:
+its class) at or above which a window's HR is valid when the radar is on a fixed mount (the pipeline is
+handed no arm state; on the arm, :data:`HR_QUALITY_THRESHOLDS_ON_ARM`). Each is its algorithm's static
+90th percentile of quality on heart-free control windows (``heart.present = false``) of the measurement
+span, rounded up to 0.1 dB, so that at most 10 % of them pass; the arm's is the active one, so that the
+same holds there: ``activevital bench gates --workers 2 --json`` (SIMULATED, development seed 1000,
+16 subjects x 75 s per paradigm, each subject's yaw drawn from its own seed, each radar frame at the arm's
+pose at its own stamp, the controller's hold hysteresis, our heart branch turned back by the radar
+board's IMU (over-subtraction 2), with the moving-RMS gain, the 0.8-6.0 Hz band and the lowest-breath-
+harmonic rule of step 6a; 88 s). Pooled / static / active: activevital -2.66 / -1.63 / -5.39,
+activevital-paper 12.62 / 12.90 / 12.32, second-order-de -6.79 / -5.92 / -8.12, bandpass 18.53 / 18.63 /
+18.21, scattering-model 16.52 / 16.84 / 15.88, ti 1.01 / 1.08 / 0.78 dB; under these gates 7.6 / 7.1 %
+of our heart-free windows pass (static / active), 9.3-9.9 % of each baseline's. Until the fourteenth
+report run the rule took the pooled 90th percentile of 8 subjects, until the eighteenth the higher of
+the static and active ones for both mounts (docs/results.md). The figures differ in kind:
 ``activevital`` and ``second-order-de`` report an autocorrelation confidence (r = 0.5 is 0 dB), ``ti``
 TI's energy ratio, the others a spectral peak-to-floor ratio. The pipeline setting ``hr_min_quality_db``
-overrides the table for one run."""
+overrides both tables for one run."""
+
+
+HR_QUALITY_THRESHOLDS_ON_ARM: dict[str, float] = {
+    "activevital": -5.3,
+    "activevital-paper": 12.4,
+    "second-order-de": -8.1,
+    "bandpass": 18.3,
+    "scattering-model": 15.9,
+    "ti": 0.8,
+}
+"""[dB] per algorithm: the HR gate of a radar on the arm (the pipeline is handed arm states within the
+window or the one before it), the 90th percentile of quality on the active heart-free control windows
+from the first hold, rounded up to 0.1 dB, by the run and rule of :data:`HR_QUALITY_THRESHOLDS`."""
 
 
 HR_MAX_JUMP_BPM: dict[str, float] = {"activevital": 15.0}
@@ -53,18 +70,24 @@ paper's chain and the baselines: their sources describe none). The pipeline sett
 0.84 at 64.3 % without; active unchanged)."""
 
 
-def hr_quality_threshold(algorithm: str) -> float:
-    """The HR gate [dB] of ``algorithm`` from :data:`HR_QUALITY_THRESHOLDS`.
+def hr_quality_threshold(algorithm: str, mount: Literal["fixed", "arm"] = "fixed") -> float:
+    """The HR gate [dB] of ``algorithm`` for a radar on a fixed mount (:data:`HR_QUALITY_THRESHOLDS`) or
+    on the arm (:data:`HR_QUALITY_THRESHOLDS_ON_ARM`).
 
     Raises
     ------
     KeyError
-        For a name without a threshold (every registered algorithm has one; a test checks it).
+        For a name without a threshold (every registered algorithm has both; a test checks it).
+    ValueError
+        For a mount other than ``fixed`` or ``arm``.
     """
+    tables = {"fixed": HR_QUALITY_THRESHOLDS, "arm": HR_QUALITY_THRESHOLDS_ON_ARM}
+    if mount not in tables:
+        raise ValueError(f"mount must be 'fixed' or 'arm', got {mount!r}")
     try:
-        return HR_QUALITY_THRESHOLDS[algorithm]
+        return tables[mount][algorithm]
     except KeyError:
-        raise KeyError(f"no HR quality threshold for algorithm {algorithm!r}") from None
+        raise KeyError(f"no HR quality threshold for algorithm {algorithm!r} on a {mount} mount") from None
 
 
 class FrameDefect(IntFlag):

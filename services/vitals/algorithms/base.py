@@ -72,7 +72,8 @@ class AlgorithmResult:
     hr_quality_db, br_quality_db : float or None
         [dB] the algorithm's own confidence in its heart / respiration line (most use the spectral
         peak-to-floor ratio; each class says which); the HR gate compares ``hr_quality_db`` with the
-        algorithm's threshold in :data:`~..quality.HR_QUALITY_THRESHOLDS`.
+        algorithm's threshold in :data:`~..quality.HR_QUALITY_THRESHOLDS` (a fixed mount) or
+        :data:`~..quality.HR_QUALITY_THRESHOLDS_ON_ARM` (the radar on the arm).
     breath_mm, heart_mm : numpy.ndarray
         [mm] band-passed chest displacement toward the radar, one sample per frame.
     flags : list of str
