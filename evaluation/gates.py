@@ -34,6 +34,7 @@ from activevital.evaluation.tables import (
     _pool_map,
     add_run_arguments,
     check_run_arguments,
+    environment,
     heart_free,
     measurement_start_s,
     run_chain,
@@ -147,6 +148,7 @@ def run_gates(
         "static for a fixed mount, active for the arm",
         "rows": rows,
         "seconds": round(time.monotonic() - started, 1),
+        "environment": environment(),
     }
 
 

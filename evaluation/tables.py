@@ -469,6 +469,16 @@ def heart_free_rows(
     return rows
 
 
+def environment() -> dict[str, str]:
+    """The Python and numerical libraries a run used: figures reproduce to the digit only on the same ones
+    (``scripts/constraints.txt`` pins them for set-ups made by ``scripts/setup.sh``)."""
+    import platform
+
+    import scipy
+
+    return {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__}
+
+
 def run_tables(
     subjects: int | None = None,
     seed: int = REPORT_SEED,
@@ -561,6 +571,7 @@ def run_tables(
         "targets": check_targets(rows, control, statistics),
         "markdown": markdown(rows, statistics, control, fast_rows),
         "seconds": round(time.monotonic() - started, 1),
+        "environment": environment(),
     }
     try:
         result["figures"] = [str(p) for p in _figures(results, stats, out_dir)]

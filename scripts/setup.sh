@@ -18,7 +18,9 @@ if [ ! -x .venv/bin/python ]; then
 fi
 . .venv/bin/activate
 export PIP_DISABLE_PIP_VERSION_CHECK=1
-stamp=".venv/.activevital-$want-$(sha1sum pyproject.toml | cut -c1-12)"
+stamp=".venv/.activevital-$want-$(cat pyproject.toml scripts/constraints.txt | sha1sum | cut -c1-12)"
+# numpy and scipy at the versions the published figures were computed with (scripts/constraints.txt)
+export PIP_CONSTRAINT="$PWD/scripts/constraints.txt"
 if [ ! -f "$stamp" ]; then
   if [ "$want" = dev ]; then
     # torch is pinned in the extra (torch==2.13.0): on this kind of machine that is the local CPU

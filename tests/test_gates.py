@@ -39,3 +39,4 @@ def test_the_proposed_gate_passes_at_most_a_tenth_of_heart_free_windows() -> Non
         assert all(0.0 <= r <= 1.0 for r in rates)
         assert min(rates[1:]) <= rates[0] <= max(rates[1:])
     assert result["seeds"]["set"] == "development"
+    assert set(result["environment"]) == {"python", "numpy", "scipy"}

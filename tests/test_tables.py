@@ -16,6 +16,14 @@ def test_one_short_subject_gives_every_paradigm_algorithm_and_scoring_row(tmp_pa
     )
     names = algorithms.names()
     rows = result["rows"]
+    import numpy
+    import scipy
+
+    assert result["environment"] == tables.environment()
+    assert (result["environment"]["numpy"], result["environment"]["scipy"]) == (
+        numpy.__version__,
+        scipy.__version__,
+    )
     assert [(r["scoring"], r["paradigm"], r["algorithm"]) for r in rows] == [
         (s, p, a) for s in ("all", "gated") for p in tables.PARADIGMS for a in names
     ]
