@@ -152,11 +152,10 @@ def _hr_error(chain: ActiveVital, window: dict[str, Any]) -> float:
     return MISSING_HR_ERROR_BPM if hr is None else hr - window["ref_bpm"]
 
 
-def _subject(args: tuple[int, int, int, str, dict[str, dict[str, Any]], str | None]) -> dict[str, Any]:
-    seed, subjects, index, paradigm, variants, cache = args
+def _subject(args: tuple[int, int, int, str, dict[str, dict[str, Any]], str | None, str]) -> dict[str, Any]:
+    seed, subjects, index, paradigm, variants, cache, digest = args
     windows = None
     if cache is not None:
-        digest = sources_digest()
         path = Path(cache) / f"heart-dev-{seed}-{subjects}-{paradigm}-{index}.npz"
         windows = _load(path, digest)
     replayed = windows is not None
@@ -193,7 +192,8 @@ def run(
     if any(not 0 <= i < subjects for i in indices):
         raise ValueError(f"--only {indices}: subjects are 0-{subjects - 1}")
     folder = None if cache is None else str(cache)
-    jobs = [(seed, subjects, i, p, variants, folder) for p in paradigms for i in indices]
+    digest = sources_digest() if folder is not None else ""  # once per run, not per recording
+    jobs = [(seed, subjects, i, p, variants, folder, digest) for p in paradigms for i in indices]
     began = time.monotonic()
     results = []
     with multiprocessing.get_context("fork").Pool(max(1, workers)) as pool:
