@@ -13,10 +13,14 @@ Until the fourteenth report run both paradigms were pooled (the static 90th perc
 pooled one, and the report's static heart-free control passed 12.5 % of its windows under it); from
 then until the eighteenth the higher of the two served both mounts, and on the arm, where heart-free
 windows look less periodic (the arm's residual jitter), it passed 1-2 % of them and failed true heart
-windows with them (docs/results.md). 16 subjects: with 8, the static 90th percentile of our chain moved
-by 1.2 dB between development seeds 1000 and 1100. The JSON prints, per algorithm, the pooled, static
-and active 90th percentiles, the proposed gates, the ones in force and the pass rates of the ones in
-force, per paradigm (each under its mount's gate) and pooled.
+windows with them (docs/results.md). 16 subjects per seed: with 8, the static 90th percentile of our
+chain moved by 1.2 dB between development seeds 1000 and 1100. From the nineteenth report run the
+default pools six seeds (:data:`~activevital.evaluation.seeds.GATE_SEEDS`, 96 subjects): a gate from
+one seed's 16 passed up to 21 % of another seed's heart-free windows. The JSON prints, per algorithm,
+the pooled, static and active 90th percentiles, the proposed gates, the ones in force and the pass
+rates of the ones in force, per paradigm (each under its mount's gate) and pooled; with several seeds
+also each seed's pass rates under the gates proposed from the others (``held_out``), the spread a
+fresh draw of that size shows around the pooled percentile.
 
 Only development seeds are accepted: a gate read off report data would flatter every figure after it.
 """
@@ -29,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from activevital.evaluation.seeds import GATE_SEED, require_development, seed_set
+from activevital.common.errors import ConfigError
+from activevital.evaluation.seeds import GATE_SEEDS, require_development, seed_set
 from activevital.evaluation.tables import (
     _pool_map,
     add_run_arguments,
@@ -82,71 +87,115 @@ def _pass_rate(qualities: list[float | None], threshold: float | None) -> float 
     )
 
 
+def collect(
+    subjects: int, seeds: list[int], workers: int, duration_s: float, names: list[str]
+) -> list[dict[str, Any]]:
+    """Every heart-free window's HR quality: one entry per (seed, subject, paradigm), in that order."""
+    tasks = []
+    for seed in seeds:
+        scenarios = random_scenarios(subjects, seed, duration_s=duration_s + ACTIVE_EXTRA_S)
+        tasks += [
+            (s, seed + i, paradigm, duration_s, names)
+            for i, s in enumerate(scenarios)
+            for paradigm in ("static", "active")
+        ]
+    results = _pool_map(_task, tasks, workers, "gates")
+    per_seed = len(tasks) // len(seeds)
+    return [dict(r, seed=seeds[k // per_seed]) for k, r in enumerate(results)]
+
+
+def _qualities(results: list[dict[str, Any]], name: str, paradigm: str, seeds=None) -> list[float | None]:
+    return [
+        q
+        for r in results
+        if r["paradigm"] == paradigm and (seeds is None or r["seed"] in seeds)
+        for q in r["qualities"][name]
+    ]
+
+
+def _proposed(qualities: list[float | None]) -> float | None:
+    return _rounded_up(_p90([q for q in qualities if q is not None]))
+
+
+def _row(results: list[dict[str, Any]], name: str, seeds: list[int]) -> dict[str, Any]:
+    """One algorithm's percentiles, proposed gates and pass rates over ``results`` (every seed pooled)."""
+    per = {p: _qualities(results, name, p) for p in ("static", "active")}
+    every = per["static"] + per["active"]
+    p90 = {p: _p90([q for q in per[p] if q is not None]) for p in per}
+    fixed, arm = HR_QUALITY_THRESHOLDS.get(name), HR_QUALITY_THRESHOLDS_ON_ARM.get(name)
+    static_rate, active_rate = _pass_rate(per["static"], fixed), _pass_rate(per["active"], arm)
+    passed = [r * len(per[p]) for r, p in ((static_rate, "static"), (active_rate, "active")) if r is not None]
+    row: dict[str, Any] = {
+        "algorithm": name,
+        "windows": len(every),
+        "p90_pooled_db": _p90([q for q in every if q is not None]),
+        "p90_static_db": p90["static"],
+        "p90_active_db": p90["active"],
+        "proposed_fixed_db": _rounded_up(p90["static"]),
+        "proposed_arm_db": _rounded_up(p90["active"]),
+        "in_force_fixed_db": fixed,
+        "in_force_arm_db": arm,
+        "pass_rate_in_force": sum(passed) / len(every) if every and len(passed) == 2 else None,
+        "pass_rate_in_force_static": static_rate,
+        "pass_rate_in_force_active": active_rate,
+    }
+    if len(seeds) > 1:
+        # How far a gate carries to a draw it was not set on: each seed's heart-free windows under the
+        # gates proposed from the other seeds alone.
+        held_out = {}
+        for seed in seeds:
+            rest = [s for s in seeds if s != seed]
+            held_out[str(seed)] = {
+                "fixed_db": (g_fixed := _proposed(_qualities(results, name, "static", rest))),
+                "arm_db": (g_arm := _proposed(_qualities(results, name, "active", rest))),
+                "pass_rate_static": _pass_rate(_qualities(results, name, "static", [seed]), g_fixed),
+                "pass_rate_active": _pass_rate(_qualities(results, name, "active", [seed]), g_arm),
+            }
+        row["held_out"] = held_out
+        row["held_out_worst_pass_rate"] = max(
+            max(h["pass_rate_static"] or 0.0, h["pass_rate_active"] or 0.0) for h in held_out.values()
+        )
+    return row
+
+
 def run_gates(
     subjects: int = DEFAULT_SUBJECTS,
-    seed: int = GATE_SEED,
+    seed: int | list[int] = GATE_SEEDS[0],
     workers: int = 1,
     duration_s: float = DEFAULT_DURATION_S,
     names: list[str] | None = None,
 ) -> dict[str, Any]:
-    """The calibration; returns the JSON object the command prints.
+    """The calibration over one development seed's subjects, or several seeds' pooled; the JSON it prints.
+
+    With several seeds each row also says, per seed, what share of that seed's heart-free windows the
+    gates proposed from the other seeds pass (``held_out``), and the worst of those shares.
 
     Raises
     ------
     ConfigError
-        For a seed outside the development set or an unknown algorithm.
+        For a seed outside the development set, a repeated seed or an unknown algorithm.
     """
-    require_development(seed, "bench gates (a gate calibration)")
+    seeds = [seed] if isinstance(seed, int) else list(seed)
+    for s in seeds:
+        require_development(s, "bench gates (a gate calibration)")
+    if len(set(seeds)) != len(seeds) or not seeds:
+        raise ConfigError(f"bench gates: each --seed once, got {seeds}")
     chosen = names or algorithms.names()
     for name in chosen:
         algorithms.get(name)  # an unknown name is a ConfigError naming the valid ones
     started = time.monotonic()
-    scenarios = random_scenarios(subjects, seed, duration_s=duration_s + ACTIVE_EXTRA_S)
-    tasks = [
-        (s, seed + i, paradigm, duration_s, chosen)
-        for i, s in enumerate(scenarios)
-        for paradigm in ("static", "active")
-    ]
-    results = _pool_map(_task, tasks, workers, "gates")
-    rows = []
-    for name in chosen:
-        per = {
-            p: [q for r in results if r["paradigm"] == p for q in r["qualities"][name]]
-            for p in ("static", "active")
-        }
-        every = per["static"] + per["active"]
-        p90 = {p: _p90([q for q in per[p] if q is not None]) for p in per}
-        fixed, arm = HR_QUALITY_THRESHOLDS.get(name), HR_QUALITY_THRESHOLDS_ON_ARM.get(name)
-        static_rate, active_rate = _pass_rate(per["static"], fixed), _pass_rate(per["active"], arm)
-        passed = [
-            r * len(per[p]) for r, p in ((static_rate, "static"), (active_rate, "active")) if r is not None
-        ]
-        rows.append(
-            {
-                "algorithm": name,
-                "windows": len(every),
-                "p90_pooled_db": _p90([q for q in every if q is not None]),
-                "p90_static_db": p90["static"],
-                "p90_active_db": p90["active"],
-                "proposed_fixed_db": _rounded_up(p90["static"]),
-                "proposed_arm_db": _rounded_up(p90["active"]),
-                "in_force_fixed_db": fixed,
-                "in_force_arm_db": arm,
-                "pass_rate_in_force": sum(passed) / len(every) if every and len(passed) == 2 else None,
-                "pass_rate_in_force_static": static_rate,
-                "pass_rate_in_force_active": active_rate,
-            }
-        )
+    results = collect(subjects, seeds, workers, duration_s, chosen)
     return {
         "benchmark": "gates",
         "simulated": True,
-        "seed": seed,
-        "seeds": {"subjects": seed, "set": seed_set(seed)},
+        "seed": seeds[0] if len(seeds) == 1 else seeds,
+        "seeds": {"subjects": seeds[0] if len(seeds) == 1 else seeds, "set": seed_set(seeds[0])},
         "subjects": subjects,
+        "subjects_pooled": subjects * len(seeds),
         "duration_s": duration_s,
         "rule": f"per mount, the {PERCENTILE:g}th percentile of heart-free HR quality rounded up to 0.1 dB: "
         "static for a fixed mount, active for the arm",
-        "rows": rows,
+        "rows": [_row(results, name, seeds) for name in chosen],
         "seconds": round(time.monotonic() - started, 1),
         "environment": environment(),
     }
@@ -157,9 +206,10 @@ def add_arguments(parser) -> None:
     add_run_arguments(
         parser,
         subjects=DEFAULT_SUBJECTS,
-        seed=GATE_SEED,
+        seed=GATE_SEEDS,
         seed_help="seed of the subject draw, a development seed",
         duration_s=DEFAULT_DURATION_S,
+        repeatable_seed=True,
     )
     parser.add_argument(
         "--algorithm",
@@ -173,4 +223,4 @@ def add_arguments(parser) -> None:
 def run_benchmark(args) -> dict[str, Any]:
     """``activevital bench gates`` with the parsed options."""
     check_run_arguments(args, "bench gates")
-    return run_gates(args.subjects, args.seed, args.workers, args.duration, args.names)
+    return run_gates(args.subjects, args.seed or list(GATE_SEEDS), args.workers, args.duration, args.names)

@@ -840,15 +840,29 @@ def _figure5(results: list[dict[str, Any]], out_dir: Path) -> Path:
 
 
 def add_run_arguments(
-    parser, *, subjects: int, seed: int, seed_help: str, duration_s: float | None = None
+    parser,
+    *,
+    subjects: int,
+    seed: int | tuple[int, ...],
+    seed_help: str,
+    duration_s: float | None = None,
+    repeatable_seed: bool = False,
 ) -> None:
     """``--subjects``, ``--seed``, ``--workers`` and (with ``duration_s``) ``--duration`` of a seeded run.
 
     The shared options of the evaluation benchmarks (``validate-sim``, ``gates``, ``sim-ablation``,
-    ``breath-harmonics``); :func:`check_run_arguments` refuses values outside their ranges.
+    ``breath-harmonics``); :func:`check_run_arguments` refuses values outside their ranges. With
+    ``repeatable_seed`` ``--seed`` may be given several times and parses to a list (``None`` when absent:
+    the caller's default is ``seed``).
     """
     parser.add_argument("--subjects", type=int, default=subjects, help=f"subjects (default {subjects})")
-    parser.add_argument("--seed", type=int, default=seed, help=f"{seed_help} (default {seed})")
+    if repeatable_seed:
+        shown = " ".join(map(str, seed)) if isinstance(seed, tuple) else str(seed)
+        parser.add_argument(
+            "--seed", type=int, action="append", help=f"{seed_help}; repeat to pool seeds (default {shown})"
+        )
+    else:
+        parser.add_argument("--seed", type=int, default=seed, help=f"{seed_help} (default {seed})")
     parser.add_argument("--workers", type=int, default=1, help="processes in parallel (default 1)")
     if duration_s is not None:
         parser.add_argument(

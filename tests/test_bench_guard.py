@@ -36,7 +36,9 @@ pytestmark = pytest.mark.slow
 # harmonic rule and its gate (-0.2 -> -1.6 dB, 2026-12-22): gated static 0.22 bpm at 73 %, active
 # 0.25 bpm at 56 %, heart-free windows passing 2 %; every-window figures unchanged. The subharmonic
 # halving of step 6a's period (2026-12-22) changed none of these. The arm's own gate (2026-12-24, ours
-# -1.6 -> -5.3 dB on the arm): active gated 0.32 bpm at 75 %; everything else unchanged.
+# -1.6 -> -5.3 dB on the arm): active gated 0.32 bpm at 75 %; everything else unchanged. The gates
+# pooled over six development seeds (2026-12-24, ours -1.6 -> -1.8 fixed, -5.3 -> -4.9 on the arm):
+# gated static 0.23 bpm at 76 %, active 0.32 at 73 %, heart-free windows passing 4 %.
 HR_ALL_BOUND_BPM = 7.5
 BI_ALL_BOUND_S = 0.15
 GATED_COVERAGE_MIN = 0.45

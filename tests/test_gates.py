@@ -19,6 +19,10 @@ def test_a_gate_is_never_calibrated_on_report_seeds_or_unknown_algorithms() -> N
         gates.run_gates(subjects=1, seed=5000)
     with pytest.raises(ConfigError, match="unknown vitals algorithm"):
         gates.run_gates(subjects=1, seed=1302, names=["no-such-chain"])
+    with pytest.raises(ConfigError, match="development seeds only"):
+        gates.run_gates(subjects=1, seed=[1302, 5000])
+    with pytest.raises(ConfigError, match="each --seed once"):
+        gates.run_gates(subjects=1, seed=[1302, 1302])
 
 
 @pytest.mark.slow
@@ -40,3 +44,33 @@ def test_the_proposed_gate_passes_at_most_a_tenth_of_heart_free_windows() -> Non
         assert min(rates[1:]) <= rates[0] <= max(rates[1:])
     assert result["seeds"]["set"] == "development"
     assert set(result["environment"]) == {"python", "numpy", "scipy"}
+    assert "held_out" not in result["rows"][0]
+
+
+@pytest.mark.slow
+def test_pooled_seeds_say_how_each_seeds_gate_carries_to_the_others() -> None:
+    pooled = gates.run_gates(subjects=1, seed=[1302, 1303], duration_s=30.0, names=["activevital"])
+    alone = {
+        s: gates.run_gates(subjects=1, seed=s, duration_s=30.0, names=["activevital"])["rows"][0]
+        for s in (1302, 1303)
+    }
+    row = pooled["rows"][0]
+    assert pooled["subjects_pooled"] == 2
+    assert row["windows"] == alone[1302]["windows"] + alone[1303]["windows"]
+    for seed, other in ((1302, 1303), (1303, 1302)):
+        held = row["held_out"][str(seed)]
+        # The held-out seed is judged by the gates of the other seed alone.
+        assert held["fixed_db"] == alone[other]["proposed_fixed_db"]
+        assert held["arm_db"] == alone[other]["proposed_arm_db"]
+        assert 0.0 <= held["pass_rate_static"] <= 1.0 and 0.0 <= held["pass_rate_active"] <= 1.0
+    worst = max(max(h["pass_rate_static"], h["pass_rate_active"]) for h in row["held_out"].values())
+    assert row["held_out_worst_pass_rate"] == worst
+
+
+def test_the_command_pools_repeated_seeds() -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    gates.add_arguments(parser)
+    assert parser.parse_args(["--seed", "1000", "--seed", "1100"]).seed == [1000, 1100]
+    assert parser.parse_args([]).seed is None  # run_benchmark then pools GATE_SEEDS

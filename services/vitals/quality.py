@@ -21,40 +21,42 @@ __all__ = [
 ]
 
 HR_QUALITY_THRESHOLDS: dict[str, float] = {
-    "activevital": -1.6,
-    "activevital-paper": 12.9,
-    "second-order-de": -5.9,
+    "activevital": -1.8,
+    "activevital-paper": 12.6,
+    "second-order-de": -7.8,
     "bandpass": 18.7,
     "scattering-model": 16.9,
-    "ti": 1.1,
+    "ti": 0.9,
 }
 """[dB] per algorithm: the HR quality (``AlgorithmResult.hr_quality_db``, each algorithm's own figure, see
 its class) at or above which a window's HR is valid when the radar is on a fixed mount (the pipeline is
 handed no arm state; on the arm, :data:`HR_QUALITY_THRESHOLDS_ON_ARM`). Each is its algorithm's static
 90th percentile of quality on heart-free control windows (``heart.present = false``) of the measurement
 span, rounded up to 0.1 dB, so that at most 10 % of them pass; the arm's is the active one, so that the
-same holds there: ``activevital bench gates --workers 2 --json`` (SIMULATED, development seed 1000,
-16 subjects x 75 s per paradigm, each subject's yaw drawn from its own seed, each radar frame at the arm's
-pose at its own stamp, the controller's hold hysteresis, our heart branch turned back by the radar
-board's IMU (over-subtraction 2), with the moving-RMS gain, the 0.8-6.0 Hz band and the lowest-breath-
-harmonic rule of step 6a; 88 s). Pooled / static / active: activevital -2.66 / -1.63 / -5.39,
-activevital-paper 12.62 / 12.90 / 12.32, second-order-de -6.79 / -5.92 / -8.12, bandpass 18.53 / 18.63 /
-18.21, scattering-model 16.52 / 16.84 / 15.88, ti 1.01 / 1.08 / 0.78 dB; under these gates 7.6 / 7.1 %
-of our heart-free windows pass (static / active), 9.3-9.9 % of each baseline's. Until the fourteenth
+same holds there: ``activevital bench gates --workers 2 --json`` (SIMULATED, development seeds 1000,
+1100, 1800, 1900, 1910 and 1920 pooled, 16 subjects each x 75 s per paradigm, each subject's yaw drawn
+from its own seed, each radar frame at the arm's pose at its own stamp, the controller's hold
+hysteresis, our heart branch turned back by the radar board's IMU (over-subtraction 2), with the
+moving-RMS gain, the 0.8-6.0 Hz band and the lowest-breath-harmonic rule of step 6a; 471 s). Pooled /
+static / active: activevital -3.15 / -1.84 / -4.91, activevital-paper 12.37 / 12.53 / 12.15,
+second-order-de -8.49 / -7.84 / -9.25, bandpass 18.29 / 18.61 / 17.95, scattering-model 16.39 / 16.85 /
+16.01, ti 0.72 / 0.86 / 0.47 dB. One seed's draw of 16 subjects passes 3-21 % under the gates of the
+other five (the JSON's ``held_out``; ours 3.8-15.4 %); the check seed 1930, used for nothing else,
+passes 4.7 / 4.5 % of ours (static / active) and 3.0-12.9 % of the baselines'. Until the fourteenth
 report run the rule took the pooled 90th percentile of 8 subjects, until the eighteenth the higher of
-the static and active ones for both mounts (docs/results.md). The figures differ in kind:
-``activevital`` and ``second-order-de`` report an autocorrelation confidence (r = 0.5 is 0 dB), ``ti``
-TI's energy ratio, the others a spectral peak-to-floor ratio. The pipeline setting ``hr_min_quality_db``
-overrides both tables for one run."""
+the static and active ones for both mounts, until the nineteenth one seed's 16 subjects
+(docs/results.md). The figures differ in kind: ``activevital`` and ``second-order-de`` report an
+autocorrelation confidence (r = 0.5 is 0 dB), ``ti`` TI's energy ratio, the others a spectral
+peak-to-floor ratio. The pipeline setting ``hr_min_quality_db`` overrides both tables for one run."""
 
 
 HR_QUALITY_THRESHOLDS_ON_ARM: dict[str, float] = {
-    "activevital": -5.3,
-    "activevital-paper": 12.4,
-    "second-order-de": -8.1,
-    "bandpass": 18.3,
-    "scattering-model": 15.9,
-    "ti": 0.8,
+    "activevital": -4.9,
+    "activevital-paper": 12.2,
+    "second-order-de": -9.2,
+    "bandpass": 18.0,
+    "scattering-model": 16.1,
+    "ti": 0.5,
 }
 """[dB] per algorithm: the HR gate of a radar on the arm (the pipeline is handed arm states within the
 window or the one before it), the 90th percentile of quality on the active heart-free control windows
