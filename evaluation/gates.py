@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -104,7 +105,9 @@ def collect(
     return [dict(r, seed=seeds[k // per_seed]) for k, r in enumerate(results)]
 
 
-def _qualities(results: list[dict[str, Any]], name: str, paradigm: str, seeds=None) -> list[float | None]:
+def _qualities(
+    results: list[dict[str, Any]], name: str, paradigm: str, seeds: Sequence[int] | None = None
+) -> list[float | None]:
     return [
         q
         for r in results
@@ -160,12 +163,13 @@ def _row(results: list[dict[str, Any]], name: str, seeds: list[int]) -> dict[str
 
 def run_gates(
     subjects: int = DEFAULT_SUBJECTS,
-    seed: int | list[int] = GATE_SEEDS[0],
+    seed: int | Sequence[int] = GATE_SEEDS,
     workers: int = 1,
     duration_s: float = DEFAULT_DURATION_S,
     names: list[str] | None = None,
 ) -> dict[str, Any]:
-    """The calibration over one development seed's subjects, or several seeds' pooled; the JSON it prints.
+    """The calibration over one development seed's subjects, or several seeds' pooled (by default
+    :data:`~activevital.evaluation.seeds.GATE_SEEDS`, as the command); the JSON it prints.
 
     With several seeds each row also says, per seed, what share of that seed's heart-free windows the
     gates proposed from the other seeds pass (``held_out``), and the worst of those shares.
@@ -176,10 +180,10 @@ def run_gates(
         For a seed outside the development set, a repeated seed or an unknown algorithm.
     """
     seeds = [seed] if isinstance(seed, int) else list(seed)
-    for s in seeds:
-        require_development(s, "bench gates (a gate calibration)")
     if len(set(seeds)) != len(seeds) or not seeds:
         raise ConfigError(f"bench gates: each --seed once, got {seeds}")
+    for s in seeds:
+        require_development(s, "bench gates (a gate calibration)")
     chosen = names or algorithms.names()
     for name in chosen:
         algorithms.get(name)  # an unknown name is a ConfigError naming the valid ones
