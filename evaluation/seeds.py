@@ -22,10 +22,10 @@ REPORT_SEED = 5000
 GATE_SEEDS = (1000, 1100, 1800, 1900, 1910, 1920)
 """The development seeds whose subjects ``bench gates`` pools by default (16 each, 96 subjects).
 
-A gate from one seed's 16 subjects did not carry to another draw: dev 1100's heart-free windows passed
-9.9 % of dev 1000's arm gate and up to 15-21 % of a gate pooled from five other seeds. The pooled
-percentile is the population's; what one draw passes around it is the spread the JSON's ``held_out``
-shows. Seed 1930 checks the pooled gates; nothing was calibrated or chosen on it."""
+A gate from one seed's 16 subjects did not carry to another draw: gates from dev 1100 alone passed up
+to 21 % of dev 1000's heart-free windows, and under gates pooled from five of these seeds the sixth
+passes 2.7-21.2 % (ours 3.8-15.4 %). The pooled percentile is the population's; what one draw passes
+around it is the spread the JSON's ``held_out`` shows. Seed 1930 checks the pooled gates; nothing was calibrated or chosen on it."""
 
 
 def seed_set(seed: int) -> str:
