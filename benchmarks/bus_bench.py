@@ -29,6 +29,10 @@ wander while the typed/raw ratio of the same rounds stays put. The codec's own c
 two decodes, warm, in a tight loop) is measured in the same run, and so is the same codec work after a
 100 us pause and after walking 8 MB (more than a core's L2 cache), which is how it runs in a ping-pong:
 each message lands on a core that went idle and whose caches the other processes used meanwhile.
+The ``raw_with_codec`` kind also times each of its codec calls where it runs (the pinger's encode and
+decode, the echo's decode and encode, which the echo reports when it stops): ``codec_in_place_us``,
+beside the codec's share of the round trips (``extra_p50_breakdown_us``) to tell the calls' own cost
+from what they cost the code around them.
 
 All sessions use :func:`activevital.common.bus.zenoh_config`, the configuration of every service.
 """
@@ -36,6 +40,7 @@ All sessions use :func:`activevital.common.bus.zenoh_config`, the configuration 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import subprocess
 import sys
@@ -89,6 +94,8 @@ def _serve_echo(endpoint: str) -> None:
     import zenoh
 
     s = bus.open_session(_settings(endpoint))
+    # (payload bytes, decode ns, encode ns) of every raw_with_codec echo: the codec timed where it runs
+    timed: list[tuple[int, int, int]] = []
     try:
         declared = []
         for kind in RAW_KINDS:
@@ -97,7 +104,13 @@ def _serve_echo(endpoint: str) -> None:
             if kind == "raw_with_codec":
 
                 def echo(sample, pub=pub) -> None:
-                    pub.put(codec.encode(codec.decode(sample.payload.to_bytes(), RadarFrame)))
+                    data = sample.payload.to_bytes()
+                    t0 = time.perf_counter_ns()
+                    message = codec.decode(data, RadarFrame)
+                    t1 = time.perf_counter_ns()
+                    out = codec.encode(message)
+                    timed.append((len(data), t1 - t0, time.perf_counter_ns() - t1))
+                    pub.put(out)
 
             elif kind == "raw_bytes_in_python":
 
@@ -117,6 +130,7 @@ def _serve_echo(endpoint: str) -> None:
         sys.stdin.read()
         for d in declared:
             d.undeclare()
+        print(json.dumps(timed), flush=True)  # the pinger reads it when it stops us
     finally:
         s.close()
 
@@ -146,14 +160,38 @@ def _spawn(role: str, endpoint: str) -> subprocess.Popen:
     return proc
 
 
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.stdin is not None:
-        proc.stdin.close()
+def _stop(proc: subprocess.Popen) -> str:
+    """Close the helper's stdin (its signal to stop), wait for it and return what else it printed."""
     try:
-        proc.wait(timeout=10)
+        out, _ = proc.communicate(timeout=10)  # closes stdin first
     except subprocess.TimeoutExpired:
         proc.kill()
-        proc.wait()
+        out, _ = proc.communicate()
+    return out or ""
+
+
+def _in_place_us(
+    encodes: list[tuple[int, int]],
+    decodes: list[tuple[int, int]],
+    echo: list[tuple[int, int, int]],
+    payload_bytes: int,
+) -> dict[str, float] | None:
+    """Median microseconds of each codec call of a raw_with_codec round trip of ``payload_bytes``, timed
+    inside the ping-pong where it runs: the pinger's encode and decode (``(bytes, ns)`` each), the echo's
+    decode and encode (``(bytes, decode ns, encode ns)``)."""
+    mine_e = [ns for n, ns in encodes if n == payload_bytes]
+    mine_d = [ns for n, ns in decodes if n == payload_bytes]
+    theirs = [(d, e) for n, d, e in echo if n == payload_bytes]
+    if not mine_e or not mine_d or not theirs:
+        return None
+    figures = {
+        "ping_encode": statistics.median(mine_e) / 1e3,
+        "echo_decode": statistics.median(d for d, _ in theirs) / 1e3,
+        "echo_encode": statistics.median(e for _, e in theirs) / 1e3,
+        "ping_decode": statistics.median(mine_d) / 1e3,
+    }
+    figures["round_trip"] = sum(figures.values())
+    return {k: round(v, 1) for k, v in figures.items()}
 
 
 def _codec_us(frame: RadarFrame, calls: int, pause_s: float, evict: bool = False) -> float:
@@ -226,6 +264,10 @@ def run(
     per_round: dict[str, dict[str, list[float]]] = {name: {kind: [] for kind in KINDS} for name in sizes}
     received: dict[str, list[int]] = {kind: [] for kind in KINDS}
     echoed: dict[int, RadarFrame] = {}
+    # the codec timed inside the raw_with_codec ping-pong: (payload bytes, ns) per call of the pinger
+    encodes: list[tuple[int, int]] = []
+    decodes: list[tuple[int, int]] = []
+    echo_timed: list[tuple[int, int, int]] = []
     try:
         echo = _spawn("echo", endpoint)
         s = bus.open_session(_settings(endpoint))
@@ -242,7 +284,11 @@ def run(
                 if kind == "raw_with_codec":
 
                     def on_reply(sample, got=got) -> None:
-                        got.append(codec.decode(sample.payload.to_bytes(), RadarFrame).adc.nbytes)
+                        data = sample.payload.to_bytes()
+                        t0 = time.perf_counter_ns()
+                        message = codec.decode(data, RadarFrame)
+                        decodes.append((len(data), time.perf_counter_ns() - t0))
+                        got.append(message.adc.nbytes)
                         arrived.set()
 
                 else:
@@ -268,7 +314,14 @@ def run(
                     return lambda: typed_pub.put(frame)
                 pub = pubs[kind]
                 if kind == "raw_with_codec":
-                    return lambda: pub.put(codec.encode(frame))
+
+                    def encode_and_put() -> None:
+                        t0 = time.perf_counter_ns()
+                        data = codec.encode(frame)
+                        encodes.append((len(data), time.perf_counter_ns() - t0))
+                        pub.put(data)
+
+                    return encode_and_put
                 return lambda: pub.put(payload)
 
             # Routes through the router take a moment: ping each pair until it answers.
@@ -286,6 +339,8 @@ def run(
             for got in received.values():
                 got.clear()
             echoed.clear()
+            encodes.clear()
+            decodes.clear()
             total = rounds * len(sizes) * len(KINDS) * (pings + warmup)
             with tqdm(total=total, desc="bus ping-pong", unit="rt", file=sys.stderr) as bar:
                 for r in range(rounds):
@@ -311,7 +366,8 @@ def run(
             s.close()
     finally:
         if echo is not None:
-            _stop(echo)
+            lines = _stop(echo).strip().splitlines()
+            echo_timed = [tuple(t) for t in json.loads(lines[-1])] if lines else []
         _stop(router)
     expected = {frame.adc.nbytes for frame in frames.values()}
     for frame in frames.values():
@@ -351,6 +407,8 @@ def run(
                 "raw_p50_us": {"min": round(min(rounds_raw), 1), "max": round(max(rounds_raw), 1)},
                 "ratio_p50": _spread(rounds_ratio),
             },
+            # The codec's calls timed where they run, against the difference of the round trips above.
+            "codec_in_place_us": _in_place_us(encodes, decodes, echo_timed, len(payloads[name])),
             "target_met": ratio <= TARGET_RATIO,
         }
     middle = frames.get("24KB", next(iter(frames.values())))

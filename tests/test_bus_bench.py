@@ -32,6 +32,11 @@ def test_bus_benchmark_measures_every_kind_and_size_interleaved_in_one_run() -> 
         per_round = figures["per_round"]
         assert per_round["raw_p50_us"]["min"] <= raw["p90"] and per_round["raw_p50_us"]["max"] >= raw["p10"]
         assert per_round["ratio_p50"]["p10"] <= per_round["ratio_p50"]["p90"]
+        # The codec's four calls timed where they run, by both processes, add up to their round trip.
+        calls = figures["codec_in_place_us"]
+        parts = ("ping_encode", "echo_decode", "echo_encode", "ping_decode")
+        assert all(calls[k] > 0 for k in parts)
+        assert abs(sum(calls[k] for k in parts) - calls["round_trip"]) < 0.3
     assert result["target"]["met"] == all(f["target_met"] for f in result["sizes"].values())
     codec_cost = result["codec_us_per_round_trip"]
     assert codec_cost["warm"] > 0 and codec_cost["after_cache_eviction"] > 0
