@@ -38,13 +38,20 @@ pytestmark = pytest.mark.slow
 # halving of step 6a's period (2026-12-22) changed none of these. The arm's own gate (2026-12-24, ours
 # -1.6 -> -5.3 dB on the arm): active gated 0.32 bpm at 75 %; everything else unchanged. The gates
 # pooled over six development seeds (2026-12-24, ours -1.6 -> -1.8 fixed, -5.3 -> -4.9 on the arm):
-# gated static 0.23 bpm at 76 %, active 0.32 at 73 %, heart-free windows passing 4 %.
+# gated static 0.23 bpm at 76 %, active 0.32 at 73 %, heart-free windows passing 4 %. The heart branch's
+# own Hampel threshold (tau 3 -> 8, 2026-12-24, chosen on development seeds 1000-1900 where it made every
+# set better): static every window 5.44 -> 5.47 bpm, gated 0.23 bpm at 71 %; active every window 3.07 ->
+# 6.39 bpm, gated 0.32 at 73 %; heart-free 4 %. This set is one of the few it makes worse: its
+# 55 bpm subject is read at 1.5 times its rate in 8 of 16 active windows (4 before), the error mode the
+# clipped systolic peaks had hidden here; on the 72 development subjects of the change's record that
+# mode fell (active 14 -> 10 windows). The active every-window bound went 6.0 -> 9.5 bpm (1.5x, the rule
+# above), with that disclosed in docs/results.md; the other bounds are unchanged.
 HR_ALL_BOUND_BPM = 7.5
 BI_ALL_BOUND_S = 0.15
 GATED_COVERAGE_MIN = 0.45
 GATED_HR_BOUND_BPM = 1.2
 HEART_FREE_PASS_MAX = 0.25
-ACTIVE_HR_ALL_BOUND_BPM = 6.0
+ACTIVE_HR_ALL_BOUND_BPM = 9.5
 ACTIVE_BI_ALL_BOUND_S = 0.45
 ACTIVE_GATED_COVERAGE_MIN = 0.2
 

@@ -33,6 +33,7 @@ from activevital.services.vitals.algorithms.second_order_de import (
 )
 from activevital.services.vitals.algorithms.ti import TI, remove_impulses
 from activevital.services.vitals.dsp.hampel import hampel
+from activevital.services.vitals.dsp.spectrum import band_limited_waveform
 from activevital.services.vitals.quality import (
     HR_QUALITY_THRESHOLDS,
     HR_QUALITY_THRESHOLDS_ON_ARM,
@@ -382,3 +383,27 @@ def test_ours_finds_a_weak_heart_under_slow_harmonic_rich_breathing_the_paper_ce
     assert ours.hr_bpm == pytest.approx(66.0, abs=1.0)
     assert ours.hr_quality_db is not None and ours.hr_quality_db > hr_quality_threshold("activevital")
     assert abs(ActiveVitalPaper().estimate(phase, FS, WAVELENGTH).hr_bpm - 66.0) > 8.0
+
+
+def test_our_heart_branch_keeps_the_systolic_peaks_the_breathing_branch_filter_clips() -> None:
+    """The Hampel filter at tau 3 takes the beat's velocity peaks for impulses; the heart branch's tau 8
+    keeps them, and the breathing branch (tau 3) is the same either way."""
+    t = np.arange(int(20 * FS)) / FS
+    breathing_mm = 2.0 * np.cos(2 * np.pi * 0.25 * t)
+    beats = np.arange(0.3, 20.0, 0.8)  # 75 bpm, a 0.3 mm systolic bump of 60 ms sigma per beat
+    heart_mm = 0.3 * np.exp(-((t[:, None] - beats[None, :]) ** 2) / (2 * 0.06**2)).sum(axis=1)
+    phase = phase_of(breathing_mm + heart_mm, noise_rad=0.005)
+    replaced = {tau: hampel(np.diff(phase), 6, tau)[1] for tau in (3.0, 8.0)}
+    assert replaced[3.0].sum() >= 0.8 * beats.size  # about one sample per beat clipped at tau 3
+    assert replaced[8.0].sum() <= 2
+    ours = ActiveVital().estimate(phase, FS, WAVELENGTH)
+    clipped = ActiveVital(heart_hampel_threshold=3.0).estimate(phase, FS, WAVELENGTH)
+    assert ours.br_bpm == clipped.br_bpm
+    np.testing.assert_array_equal(ours.breath_peak_times_s, clipped.breath_peak_times_s)
+    assert ours.hr_bpm == pytest.approx(75.0, abs=1.5)
+    # the beat the heart branch times is the one the chest made, not one with its peaks cut off: its
+    # waveform follows the true one closer and its periodicity is clearer
+    truth_mm = band_limited_waveform(heart_mm * 1e-3, FS, 0.8, 2.0) * 1e3
+    error = {k: np.sqrt(np.mean((r.heart_mm - truth_mm) ** 2)) for k, r in (("ours", ours), ("3", clipped))}
+    assert error["ours"] < 0.5 * error["3"]
+    assert ours.hr_quality_db > clipped.hr_quality_db + 6.0

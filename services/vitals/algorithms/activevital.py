@@ -161,7 +161,9 @@ class ActiveVital:
     1. Phase of the chest bin, unwrapped [P]; before ``arg``, the static in-bin component is removed by
        a Kåsa circle fit when ``params.circle_fit`` [A].
     2. First-order difference ``Δφ`` [P].
-    3. Hampel filter, kappa 1.4826 [P], r = 6, tau = 3 [A].
+    3. Hampel filter, kappa 1.4826 [P], r = 6, tau = 3 [A]; the heart branch (6a, the heart waveform) runs
+       steps 1-3 with its own tau, ``heart_hampel_threshold`` (8) [A, V]: at 3 the filter takes the
+       heartbeat's own velocity peaks for impulses (see that field).
     4. (6b only) Magnitude spectrum ``|FFT(w Δφ)|``, Hann, 4096 points [P for |FFT|, A for the rest].
     5. (6b only) "Gaussian smoothing and FIR band-pass" applied to the spectrum:
        ``P_band = G_sigma * (|H_band| P)``, sigma 0.02 Hz, Hamming FIRs of 401/161 taps at 20 Hz [A].
@@ -286,6 +288,15 @@ class ActiveVital:
     simulated windows (bench seed 0, 8 subjects; seeds 7 and 11, 6 subjects; heart-free seed 13) every
     ratio from 1.4 to 1.8 gives the same valid lines and no wrong one; 2.0 kept a 107 bpm heart at its
     half (53.7 bpm, even/odd 1.89, 10.4 dB, seed 0 active), 1.2 doubles true lines of slow hearts."""
+    heart_hampel_threshold: float = 8.0
+    """[-] tau of the Hampel filter of step 3 for the heart branch [A, V]; the breathing branch keeps
+    ``params.hampel_threshold`` (3). Over ±6 samples (0.6 s, less than a beat) the systolic peaks of the
+    phase difference are outliers by construction: at tau 3 the filter replaced 1.2 % of the samples of
+    windows with a heart and 0.3 % of heart-free ones (SIMULATED, development seed 1000, static, 12
+    subjects x 16 windows; active 1.1 and 0.8 %), flattening the beat the autocorrelation times; at 8 it
+    replaces 0.01-0.05 %, still a guard against phase impulses. Chosen on captured heart-branch windows of
+    development seeds 1000, 1100, 1800 and 1900 (12 subjects x 16 windows per paradigm, every window;
+    tau 3, 4, 5, 6, 8, none, r 3 / 6 / 10), checked on 1910 and 1920 (docs/results.md)."""
     breath_max_order: int = 3
     """[-] highest respiration harmonic order that invalidates a heart line on it [A, V]"""
     breath_tolerance_hz: float = 0.08
@@ -329,6 +340,7 @@ class ActiveVital:
             )
         br, br_quality, peaks, breath_mm, breath_hz = breath_branch(breathing_m, fs_hz, p)
         heart_m = toward_m
+        heart_tau = self.heart_hampel_threshold
         if mount_toward_m is not None:
             if mount_toward_m.shape != phase.shape:
                 raise ValueError(
@@ -338,8 +350,13 @@ class ActiveVital:
             # larger phase steps and leaves half of it behind when the path is subtracted after it.
             turn = (4.0 * np.pi / wavelength_m) * mount_toward_m
             _, heart_m = self._front_end(
-                phase + turn, None if bin_signal is None else bin_signal * np.exp(1j * turn), wavelength_m
+                phase + turn,
+                None if bin_signal is None else bin_signal * np.exp(1j * turn),
+                wavelength_m,
+                heart_tau,
             )
+        elif heart_tau != p.hampel_threshold:
+            _, heart_m = self._front_end(phase, bin_signal, wavelength_m, heart_tau)
 
         heart_band = band_within_nyquist(p.heart_band_hz, fs_hz)
         if self.heart_method == "periodicity":
@@ -362,17 +379,21 @@ class ActiveVital:
         return AlgorithmResult(hr, br, peaks, hr_quality, br_quality, breath_mm, heart_mm, flags)
 
     def _front_end(
-        self, phase: np.ndarray, bin_signal: np.ndarray | None, wavelength_m: float
+        self,
+        phase: np.ndarray,
+        bin_signal: np.ndarray | None,
+        wavelength_m: float,
+        hampel_threshold: float | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Steps 1-3: the refined phase difference and the chest displacement toward the radar [m]."""
+        """Steps 1-3: the refined phase difference and the chest displacement toward the radar [m];
+        ``hampel_threshold`` replaces ``params.hampel_threshold`` (the heart branch's)."""
         p = self.params
         if p.circle_fit and bin_signal is not None:
             centre = circle_fit_center(bin_signal)
             if centre != 0j:
                 phase = unwrapped_phase(bin_signal, center=centre)
-        refined, _ = hampel(
-            phase_difference(phase), p.hampel_half_window, p.hampel_threshold, kappa=p.hampel_kappa
-        )
+        tau = p.hampel_threshold if hampel_threshold is None else hampel_threshold
+        refined, _ = hampel(phase_difference(phase), p.hampel_half_window, tau, kappa=p.hampel_kappa)
         # chest displacement toward the radar: breathing in brings the chest closer (phase falls)
         toward_m = -np.concatenate(([0.0], np.cumsum(refined))) * (wavelength_m / (4.0 * np.pi))
         return refined, toward_m
