@@ -170,6 +170,17 @@ def _stop(proc: subprocess.Popen) -> str:
     return out or ""
 
 
+def _echo_timings(printed: str) -> list[tuple[int, int, int]]:
+    """The echo's (payload bytes, decode ns, encode ns) per raw_with_codec message, from its last line."""
+    lines = printed.strip().splitlines()
+    try:
+        return [(int(n), int(d), int(e)) for n, d, e in json.loads(lines[-1])]
+    except (IndexError, ValueError, TypeError):
+        raise BusError(
+            f"the bus benchmark's echo process ended without its timings: {printed[-200:]!r}"
+        ) from None
+
+
 def _in_place_us(
     encodes: list[tuple[int, int]],
     decodes: list[tuple[int, int]],
@@ -267,7 +278,7 @@ def run(
     # the codec timed inside the raw_with_codec ping-pong: (payload bytes, ns) per call of the pinger
     encodes: list[tuple[int, int]] = []
     decodes: list[tuple[int, int]] = []
-    echo_timed: list[tuple[int, int, int]] = []
+    echo_out = ""
     try:
         echo = _spawn("echo", endpoint)
         s = bus.open_session(_settings(endpoint))
@@ -366,9 +377,9 @@ def run(
             s.close()
     finally:
         if echo is not None:
-            lines = _stop(echo).strip().splitlines()
-            echo_timed = [tuple(t) for t in json.loads(lines[-1])] if lines else []
+            echo_out = _stop(echo)
         _stop(router)
+    echo_timed = _echo_timings(echo_out)
     expected = {frame.adc.nbytes for frame in frames.values()}
     for frame in frames.values():
         back = echoed.get(frame.adc.nbytes)

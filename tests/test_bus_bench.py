@@ -6,8 +6,8 @@ import argparse
 
 import pytest
 
-from activevital.benchmarks.bus_bench import KINDS, SIZES, add_arguments, run, run_benchmark
-from activevital.common.errors import ConfigError
+from activevital.benchmarks.bus_bench import KINDS, SIZES, _echo_timings, add_arguments, run, run_benchmark
+from activevital.common.errors import BusError, ConfigError
 
 
 def test_bus_benchmark_measures_every_kind_and_size_interleaved_in_one_run() -> None:
@@ -49,3 +49,10 @@ def test_bus_benchmark_options_are_checked_before_anything_starts() -> None:
         run_benchmark(parser.parse_args(["--sizes", "24KB,3MB"]))
     with pytest.raises(ConfigError, match="at least 1"):
         run_benchmark(parser.parse_args(["--rounds", "0"]))
+
+
+def test_an_echo_that_ends_without_its_timings_is_a_clear_error() -> None:
+    assert _echo_timings("[[24780, 15000, 8000]]\n") == [(24780, 15000, 8000)]
+    for printed in ("", "Traceback (most recent call last):\n  ...\nMemoryError\n"):
+        with pytest.raises(BusError, match="without its timings"):
+            _echo_timings(printed)
