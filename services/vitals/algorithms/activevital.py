@@ -296,7 +296,8 @@ class ActiveVital:
     subjects x 16 windows; active 1.1 and 0.8 %), flattening the beat the autocorrelation times; at 8 it
     replaces 0.01-0.05 %, still a guard against phase impulses. Chosen on captured heart-branch windows of
     development seeds 1000, 1100, 1800 and 1900 (12 subjects x 16 windows per paradigm, every window;
-    tau 3, 4, 5, 6, 8, none, r 3 / 6 / 10), checked on 1910 and 1920 (docs/results.md)."""
+    tau 3, 4, 5, 6, 8, none, r 3 / 6 / 10), checked on 1910 and 1920 (docs/results.md); ``python -m
+    activevital.benchmarks.heart_dev --variant heart_hampel_threshold=3`` gives a seed's before and after."""
     breath_max_order: int = 3
     """[-] highest respiration harmonic order that invalidates a heart line on it [A, V]"""
     breath_tolerance_hz: float = 0.08
