@@ -328,7 +328,8 @@ class ActiveVital:
         phase = check_inputs(phase, fs_hz, wavelength_m)
         if bin_signal is not None and bin_signal.shape != phase.shape:
             raise ValueError(f"bin_signal shape {bin_signal.shape} differs from phase {phase.shape}")
-        refined, toward_m = self._front_end(phase, bin_signal, wavelength_m)
+        chest_phase = self._chest_phase(phase, bin_signal)
+        refined, toward_m = self._refine(chest_phase, wavelength_m)
         breathing_m = toward_m
         if ego_toward_m is not None:
             if ego_toward_m.shape != phase.shape:
@@ -357,7 +358,7 @@ class ActiveVital:
                 heart_tau,
             )
         elif heart_tau != p.hampel_threshold:
-            _, heart_m = self._front_end(phase, bin_signal, wavelength_m, heart_tau)
+            _, heart_m = self._refine(chest_phase, wavelength_m, heart_tau)  # step 1 as for breathing
 
         heart_band = band_within_nyquist(p.heart_band_hz, fs_hz)
         if self.heart_method == "periodicity":
@@ -388,11 +389,21 @@ class ActiveVital:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Steps 1-3: the refined phase difference and the chest displacement toward the radar [m];
         ``hampel_threshold`` replaces ``params.hampel_threshold`` (the heart branch's)."""
-        p = self.params
-        if p.circle_fit and bin_signal is not None:
+        return self._refine(self._chest_phase(phase, bin_signal), wavelength_m, hampel_threshold)
+
+    def _chest_phase(self, phase: np.ndarray, bin_signal: np.ndarray | None) -> np.ndarray:
+        """Step 1: the chest bin's phase, with the static in-bin component removed when it can be."""
+        if self.params.circle_fit and bin_signal is not None:
             centre = circle_fit_center(bin_signal)
             if centre != 0j:
-                phase = unwrapped_phase(bin_signal, center=centre)
+                return unwrapped_phase(bin_signal, center=centre)
+        return phase
+
+    def _refine(
+        self, phase: np.ndarray, wavelength_m: float, hampel_threshold: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Steps 2-3 on the chest phase: the refined difference and the displacement toward the radar [m]."""
+        p = self.params
         tau = p.hampel_threshold if hampel_threshold is None else hampel_threshold
         refined, _ = hampel(phase_difference(phase), p.hampel_half_window, tau, kappa=p.hampel_kappa)
         # chest displacement toward the radar: breathing in brings the chest closer (phase falls)
