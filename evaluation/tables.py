@@ -371,6 +371,78 @@ def subject_bootstrap_ci(
     return [float(lo), float(hi)]
 
 
+def paired_bootstrap_difference(
+    ours: list[list[float]], other: list[list[float]], resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0
+) -> dict[str, Any] | None:
+    """The other method's pooled MAE minus ours over the same subjects, with a 95 % interval from a
+    paired percentile bootstrap: each draw takes the same subjects for both methods, each subject with
+    all its errors under each. Pairing removes what the subjects share (a hard subject is hard for
+    every chain), so the interval of the difference is much narrower than the two MAEs' own intervals
+    side by side; an interval above zero shows ours lower on this population of subjects, not just on
+    this draw. ``ours[i]`` and ``other[i]`` are subject ``i``'s errors (a subject with none under either
+    is left out). None with fewer than 2 subjects. Seeded, like :func:`subject_bootstrap_ci`."""
+    pairs = [
+        (np.abs(np.asarray(a, dtype=np.float64)), np.abs(np.asarray(b, dtype=np.float64)))
+        for a, b in zip(ours, other, strict=True)
+        if len(a) and len(b)
+    ]
+    if len(pairs) < 2:
+        return None
+    sums = np.array([[a.sum(), b.sum()] for a, b in pairs])
+    counts = np.array([[a.size, b.size] for a, b in pairs])
+    draws = np.random.default_rng(seed).integers(0, len(pairs), size=(resamples, len(pairs)))
+    maes = sums[draws].sum(axis=1) / counts[draws].sum(axis=1)  # (resamples, 2): ours, other
+    differences = maes[:, 1] - maes[:, 0]
+    lo, hi = np.percentile(differences, [2.5, 97.5])
+    pooled = sums.sum(axis=0) / counts.sum(axis=0)
+    return {
+        "difference": float(pooled[1] - pooled[0]),
+        "ci95": [float(lo), float(hi)],
+        "subjects": len(pairs),
+        "ours_lower_subjects": int(sum(a.mean() < b.mean() for a, b in pairs)),
+    }
+
+
+def paired_rows(
+    results: list[dict[str, Any]], names: list[str], reference: str = "activevital"
+) -> list[dict[str, Any]]:
+    """Per paradigm, ``reference`` against every other algorithm: the every-window HR MAE difference
+    over the same subjects (:func:`paired_bootstrap_difference`), the other's MAE minus ours."""
+    rows = []
+    for paradigm in PARADIGMS:
+        errors: dict[str, dict[str, list[float]]] = {}
+        for r in results:
+            if r["paradigm"] != paradigm or r["algorithm"] not in names:
+                continue
+            m = score_paper_protocol(r["estimates"], r["truths"], start_s=r["start_s"], scoring="all")
+            errors.setdefault(r["algorithm"], {})[r["subject"]] = m["hr_errors_bpm"]
+        mine = errors.get(reference)
+        if not mine:
+            continue
+        for name in names:
+            theirs = errors.get(name)
+            if name == reference or not theirs:
+                continue
+            subjects = sorted(set(mine) & set(theirs))
+            d = paired_bootstrap_difference([mine[s] for s in subjects], [theirs[s] for s in subjects])
+            if d is None:
+                continue
+            rows.append(
+                {
+                    "paradigm": paradigm,
+                    "reference": reference,
+                    "algorithm": name,
+                    "scoring": "all",
+                    "hr_mae_difference_bpm": d["difference"],
+                    "hr_mae_difference_ci95_bpm": d["ci95"],
+                    "subjects": d["subjects"],
+                    "reference_lower_subjects": d["ours_lower_subjects"],
+                    "reference_lower_shown": d["ci95"][0] > 0.0,
+                }
+            )
+    return rows
+
+
 def _pool_map(fn, tasks: list, workers: int, desc: str) -> list:
     from tqdm import tqdm
 
@@ -507,6 +579,7 @@ def run_tables(
     )
     results = [r for batch in per_subject for r in batch]
     rows = score_rows(results, names, "all", seeds) + score_rows(results, names, "gated", seeds)
+    paired = paired_rows(results, names)
 
     control = []
     if heart_free_control:
@@ -564,12 +637,13 @@ def run_tables(
         "subjects": n,
         "duration_s": duration_s,
         "rows": rows,
+        "paired": paired,
         "heart_free": control,
         "fast_breathing_rows": fast_rows,
         "validation": validation,
         "statistics": statistics,
-        "targets": check_targets(rows, control, statistics),
-        "markdown": markdown(rows, statistics, control, fast_rows),
+        "targets": check_targets(rows, control, statistics, paired),
+        "markdown": markdown(rows, statistics, control, fast_rows, paired),
         "seconds": round(time.monotonic() - started, 1),
         "environment": environment(),
     }
@@ -581,9 +655,18 @@ def run_tables(
 
 
 def check_targets(
-    rows: list[dict[str, Any]], control: list[dict[str, Any]], statistics: dict[str, Any]
+    rows: list[dict[str, Any]],
+    control: list[dict[str, Any]],
+    statistics: dict[str, Any],
+    paired: list[dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    """Issue 13's targets for our method (``activevital``), each a boolean, plus what they compare."""
+    """Issue 13's targets for our method (``activevital``), each a boolean, plus what they compare.
+
+    ``ours_best_hr_every_paradigm`` compares the MAEs of this draw of subjects; with ``paired`` (from
+    :func:`paired_rows`) ``ours_best_hr_shown`` also asks every paired interval against ours to lie
+    above zero, and ``ours_best_hr_not_shown_against`` names, per paradigm, the chains for which it
+    does not.
+    """
 
     def row(paradigm: str, name: str, scoring: str) -> dict[str, Any]:
         return next(
@@ -616,6 +699,18 @@ def check_targets(
         "statistics_br_mae_le_0_26": (statistics["br"]["mae"] or math.inf) <= 0.26,
         "statistics_hr_p95_le_4_65": (statistics["hr"]["p95"] or math.inf) <= 4.65,
         "best_hr_algorithm": best,
+        **(_shown(paired) if paired is not None else {}),
+    }
+
+
+def _shown(paired: list[dict[str, Any]]) -> dict[str, Any]:
+    not_shown = {
+        p: [r["algorithm"] for r in paired if r["paradigm"] == p and not r["reference_lower_shown"]]
+        for p in PARADIGMS
+    }
+    return {
+        "ours_best_hr_shown": bool(paired) and not any(not_shown.values()),
+        "ours_best_hr_not_shown_against": not_shown,
     }
 
 
@@ -636,8 +731,10 @@ def markdown(
     statistics: dict[str, Any],
     control: list[dict[str, Any]] | None = None,
     fast_rows: list[dict[str, Any]] | None = None,
+    paired: list[dict[str, Any]] | None = None,
 ) -> str:
-    """Every-window table, gated table with coverage, heart-free control, stress set, statistics."""
+    """Every-window table, ours against each chain paired, gated table with coverage, heart-free
+    control, stress set, statistics."""
     lines = [
         "Every window scored (ungated); [lo, hi] = 95 % interval of the MAE over the subjects (bootstrap):",
         "",
@@ -650,6 +747,22 @@ def markdown(
                 f"| {r['paradigm']} | {r['algorithm']} | {_f(r['bi_mae_s'])} {_ci(r.get('bi_mae_ci95_s'))}| "
                 f"{_f(r['bi_rmse_s'])} | {_f(r['hr_mae_bpm'])} {_ci(r.get('hr_mae_ci95_bpm'))}| "
                 f"{_f(r['hr_rmse_bpm'])} | {r['n']} | {r['bi_intervals']} ({r['bi_missed']}/{r['bi_extra']}) |"
+            )
+    if paired:
+        lines += [
+            "",
+            "Ours against each other chain, every window, over the same subjects: the other's HR MAE "
+            "minus ours, [lo, hi] = its 95 % interval (paired bootstrap over subjects; above zero: ours "
+            "shown lower), and the subjects whose own MAE is lower with ours:",
+            "",
+            "| paradigm | against | HR MAE difference [bpm] | ours lower on | shown |",
+            "|---|---|---|---|---|",
+        ]
+        for r in paired:
+            lo, hi = r["hr_mae_difference_ci95_bpm"]
+            lines.append(
+                f"| {r['paradigm']} | ours vs {r['algorithm']} | {r['hr_mae_difference_bpm']:+.2f} [{lo:+.2f}, {hi:+.2f}] | "
+                f"{r['reference_lower_subjects']}/{r['subjects']} | {'yes' if r['reference_lower_shown'] else 'no'} |"
             )
     lines += [
         "",

@@ -51,6 +51,8 @@ def test_one_short_subject_gives_every_paradigm_algorithm_and_scoring_row(tmp_pa
     for c in result["heart_free"]:
         assert c["windows"] > 0 and 0 <= c["passed"] <= c["windows"]
     assert result["statistics"]["recordings"] == 0
+    assert result["paired"] == []  # one subject: nothing to pair over
+    assert result["targets"]["ours_best_hr_shown"] is False
     assert set(result["targets"]) >= {"active_all_hr_mae_le_2_0_bpm", "heart_free_pass_le_10pct"}
 
 
@@ -152,3 +154,34 @@ def test_the_interval_over_subjects_holds_the_pooled_mae_and_widens_with_a_subje
     }
     line = next(x for x in tables.markdown([row], stats).splitlines() if x.startswith("| static | ours |"))
     assert f"| 2.00 [{lo:.2f}, {hi:.2f}] |" in line and "| 0.10 [0.05, 0.20] |" in line
+
+
+def test_the_paired_interval_shows_a_uniform_gain_the_two_maes_intervals_cannot() -> None:
+    # Six subjects; the sixth is hard for both chains. The other chain is 1 bpm worse on every subject.
+    ours = [[0.5, -0.5], [1.0, 1.0], [-0.8, 0.6], [0.4, 0.4], [1.2, -1.0], [12.0, -9.0]]
+    other = [[e + (1.0 if e >= 0 else -1.0) for e in subject] for subject in ours]
+    hi_ours = tables.subject_bootstrap_ci(ours)[1]
+    lo_other = tables.subject_bootstrap_ci(other)[0]
+    assert lo_other < hi_ours  # side by side the intervals overlap: "best" not shown that way
+    d = tables.paired_bootstrap_difference(ours, other)
+    assert d is not None and d["subjects"] == 6 and d["ours_lower_subjects"] == 6
+    assert abs(d["difference"] - 1.0) < 1e-12  # every error 1 bpm larger: the pooled MAE too
+    assert np.allclose(d["ci95"], [1.0, 1.0])  # whichever subjects a draw takes, the difference is 1 bpm
+    # Better on half the subjects, worse on the other half: the interval spans zero.
+    mixed = [[e * (0.5 if i % 2 else 1.5) for e in subject] for i, subject in enumerate(ours)]
+    m = tables.paired_bootstrap_difference(ours, mixed)
+    assert m is not None and m["ci95"][0] < 0.0 < m["ci95"][1]
+    assert m["ours_lower_subjects"] == 3
+    assert tables.paired_bootstrap_difference(ours, mixed) == m  # seeded
+    # A subject with no errors under either chain is left out; one subject gives no interval.
+    assert tables.paired_bootstrap_difference([[1.0], [2.0], []], [[2.0], [], [1.0]]) is None
+    rows = [
+        {"paradigm": "static", "algorithm": name, "reference_lower_shown": shown}
+        for name, shown in (("second-order-de", True), ("ti", False))
+    ]
+    stats = {"br": {"mae": 0.1, "p95": 0.2}, "hr": {"mae": 1.0, "p95": 2.0}}
+    targets = tables.check_targets([], [], stats, rows)
+    assert targets["ours_best_hr_shown"] is False
+    assert targets["ours_best_hr_not_shown_against"] == {"static": ["ti"], "proximity": [], "active": []}
+    rows[1]["reference_lower_shown"] = True
+    assert tables.check_targets([], [], stats, rows)["ours_best_hr_shown"] is True
