@@ -4,10 +4,12 @@ The gate rule of :data:`activevital.services.vitals.quality.HR_QUALITY_THRESHOLD
 mount) and :data:`~activevital.services.vitals.quality.HR_QUALITY_THRESHOLDS_ON_ARM` (a radar on the
 arm): simulate the subjects with every cardiac motion removed (``heart.present = false``), static (the
 fixed mount) and active (the arm, from its first hold), run every algorithm over the measurement span,
-and take the 90th percentile of each algorithm's HR quality over every window of each paradigm,
-rounded up to 0.1 dB: the static one is the fixed mount's gate, the active one the arm's, so that at
-most 10 % of heart-free windows pass in either paradigm. The pipeline knows which gate holds from the
-arm states it is handed (a fixed mount publishes none).
+and take, per rate band (:data:`~activevital.services.vitals.quality.HR_GATE_RATE_EDGES_BPM`), the
+90th percentile of each algorithm's HR quality over the windows of each paradigm whose HR fell in the
+band (never more than :data:`BAND_FLOOR_BELOW_DB` below the one over every band), rounded up to 0.1 dB:
+the static ones are the fixed mount's gates, the active ones the arm's, so that at most 10 % of
+heart-free windows pass in any band of either paradigm. The pipeline knows which
+gate holds from the arm states it is handed (a fixed mount publishes none) and the window's HR.
 
 Until the fourteenth report run both paradigms were pooled (the static 90th percentile sat above the
 pooled one, and the report's static heart-free control passed 12.5 % of its windows under it); from
@@ -20,7 +22,9 @@ one seed's 16 passed up to 21 % of another seed's heart-free windows. The JSON p
 the pooled, static and active 90th percentiles, the proposed gates, the ones in force and the pass
 rates of the ones in force, per paradigm (each under its mount's gate) and pooled; with several seeds
 also each seed's pass rates under the gates proposed from the others (``held_out``), the spread a
-fresh draw of that size shows around the pooled percentile.
+fresh draw of that size shows around the pooled percentile. Until the twenty-second report run one gate
+served every rate: a heart-free window finds its period mostly at 55-80 bpm, so that gate failed fast
+hearts to keep out slow noise (the quality module says more).
 
 Only development seeds are accepted: a gate read off report data would flatter every figure after it.
 """
@@ -49,7 +53,12 @@ from activevital.evaluation.tables import (
     turned_scenario,
 )
 from activevital.services.vitals import algorithms
-from activevital.services.vitals.quality import HR_QUALITY_THRESHOLDS, HR_QUALITY_THRESHOLDS_ON_ARM
+from activevital.services.vitals.quality import (
+    HR_GATE_RATE_EDGES_BPM,
+    HR_QUALITY_THRESHOLDS,
+    HR_QUALITY_THRESHOLDS_ON_ARM,
+    hr_rate_band,
+)
 from activevital.sim.scenario import random_scenarios
 
 DEFAULT_SUBJECTS = 16
@@ -58,17 +67,35 @@ ACTIVE_EXTRA_S = 8.0
 PERCENTILE = 90.0
 
 
+MIN_BAND_WINDOWS = 20
+"""[-] a rate band with fewer heart-free windows (with a quality) takes the percentile over every band: a
+90th percentile of a handful says nothing."""
+
+BAND_FLOOR_BELOW_DB = 3.0
+"""[dB] no band's gate lies further below the gate over every band. A band that heart-free windows
+seldom reach (ours from 80 bpm on: 2 % of them) has a low 90th percentile, and what then passes there
+is not a heart-free window but a heart read at a multiple of its rate (a 55 bpm heart read at 1.5
+times is an 82 bpm window), which no heart-free window resembles. Chosen on development seeds 1000,
+1100, 1800, 1900, 1910 and 1920, each seed scored under the gates of the other five (docs/results.md)."""
+
+Window = tuple[float | None, float | None]
+"""(HR quality [dB], HR [bpm]) of one heart-free window; either is None when the chain gave none."""
+
+
 def _task(args: tuple[Any, int, str, float, list[str]]) -> dict[str, Any]:
     scenario, _, paradigm, duration_s, names = args
     base = static_scenario(scenario) if paradigm == "static" else turned_scenario(scenario)
     length = duration_s if paradigm == "static" else duration_s + ACTIVE_EXTRA_S
     rec = simulate(heart_free(base), paradigm, length)
     start = measurement_start_s(rec)
-    qualities: dict[str, list[float | None]] = {}
+    windows: dict[str, list[Window]] = {}
     for name in names:
         measured = [e for e in run_chain(rec, name) if e.window_start_ns / 1e9 >= start - 1e-6]
-        qualities[name] = [e.hr_quality_db for e in measured]
-    return {"paradigm": paradigm, "qualities": qualities}
+        windows[name] = [
+            (e.hr_quality_db, e.hr_ungated_bpm if e.hr_ungated_bpm is not None else e.hr_bpm)
+            for e in measured
+        ]
+    return {"paradigm": paradigm, "windows": windows}
 
 
 def _p90(values: list[float]) -> float | None:
@@ -79,19 +106,34 @@ def _rounded_up(value: float | None) -> float | None:
     return math.ceil(value * 10.0 - 1e-9) / 10.0 if value is not None else None
 
 
-def _pass_rate(qualities: list[float | None], threshold: float | None) -> float | None:
-    """Share of the windows whose quality reaches ``threshold`` (a window without one fails)."""
-    if not qualities:
+def _scored(windows: list[Window]) -> list[tuple[float, float]]:
+    """The windows with both a quality and a rate (a window without either passes no gate)."""
+    return [(q, hr) for q, hr in windows if q is not None and hr is not None]
+
+
+def _by_band(windows: list[Window]) -> list[list[float]]:
+    """The qualities of ``windows`` per rate band of :data:`HR_GATE_RATE_EDGES_BPM`."""
+    bands: list[list[float]] = [[] for _ in range(len(HR_GATE_RATE_EDGES_BPM) + 1)]
+    for q, hr in _scored(windows):
+        bands[hr_rate_band(hr)].append(q)
+    return bands
+
+
+def _pass_rate(windows: list[Window], gates: Sequence[float] | None) -> float | None:
+    """Share of the windows whose quality reaches the gate of their rate band (a window without a
+    quality or a rate fails)."""
+    if not windows:
         return None
-    return sum(1 for q in qualities if threshold is not None and q is not None and q >= threshold) / len(
-        qualities
-    )
+    if gates is None:
+        return 0.0
+    return sum(1 for q, hr in _scored(windows) if q >= gates[hr_rate_band(hr)]) / len(windows)
 
 
 def collect(
     subjects: int, seeds: list[int], workers: int, duration_s: float, names: list[str]
 ) -> list[dict[str, Any]]:
-    """Every heart-free window's HR quality: one entry per (seed, subject, paradigm), in that order."""
+    """Every heart-free window's HR quality and HR (:data:`Window`): one entry per (seed, subject,
+    paradigm), in that order."""
     tasks = []
     for seed in seeds:
         scenarios = random_scenarios(subjects, seed, duration_s=duration_s + ACTIVE_EXTRA_S)
@@ -105,39 +147,52 @@ def collect(
     return [dict(r, seed=seeds[k // per_seed]) for k, r in enumerate(results)]
 
 
-def _qualities(
+def _windows(
     results: list[dict[str, Any]], name: str, paradigm: str, seeds: Sequence[int] | None = None
-) -> list[float | None]:
+) -> list[Window]:
     return [
-        q
+        w
         for r in results
         if r["paradigm"] == paradigm and (seeds is None or r["seed"] in seeds)
-        for q in r["qualities"][name]
+        for w in r["windows"][name]
     ]
 
 
-def _proposed(qualities: list[float | None]) -> float | None:
-    return _rounded_up(_p90([q for q in qualities if q is not None]))
+def _proposed(windows: list[Window]) -> list[float] | None:
+    """One gate per rate band: the band's 90th percentile, or the one over every band where the band
+    holds fewer than :data:`MIN_BAND_WINDOWS` windows, and never more than :data:`BAND_FLOOR_BELOW_DB`
+    below the one over every band; rounded up to 0.1 dB. None without any quality."""
+    every = _p90([q for q, _ in _scored(windows)])
+    if every is None:
+        return None
+    gates = []
+    for band in _by_band(windows):
+        own = _p90(band) if len(band) >= MIN_BAND_WINDOWS else every
+        gates.append(_rounded_up(max(own if own is not None else every, every - BAND_FLOOR_BELOW_DB)))
+    return gates  # type: ignore[return-value]
 
 
 def _row(results: list[dict[str, Any]], name: str, seeds: list[int]) -> dict[str, Any]:
     """One algorithm's percentiles, proposed gates and pass rates over ``results`` (every seed pooled)."""
-    per = {p: _qualities(results, name, p) for p in ("static", "active")}
+    per = {p: _windows(results, name, p) for p in ("static", "active")}
     every = per["static"] + per["active"]
-    p90 = {p: _p90([q for q in per[p] if q is not None]) for p in per}
     fixed, arm = HR_QUALITY_THRESHOLDS.get(name), HR_QUALITY_THRESHOLDS_ON_ARM.get(name)
     static_rate, active_rate = _pass_rate(per["static"], fixed), _pass_rate(per["active"], arm)
     passed = [r * len(per[p]) for r, p in ((static_rate, "static"), (active_rate, "active")) if r is not None]
     row: dict[str, Any] = {
         "algorithm": name,
         "windows": len(every),
-        "p90_pooled_db": _p90([q for q in every if q is not None]),
-        "p90_static_db": p90["static"],
-        "p90_active_db": p90["active"],
+        "p90_pooled_db": _p90([q for q, _ in _scored(every)]),
+        "p90_static_db": _p90([q for q, _ in _scored(per["static"])]),
+        "p90_active_db": _p90([q for q, _ in _scored(per["active"])]),
+        "windows_by_band_static": [len(b) for b in _by_band(per["static"])],
+        "windows_by_band_active": [len(b) for b in _by_band(per["active"])],
+        "p90_by_band_static_db": [_p90(b) for b in _by_band(per["static"])],
+        "p90_by_band_active_db": [_p90(b) for b in _by_band(per["active"])],
         "proposed_fixed_db": _proposed(per["static"]),
         "proposed_arm_db": _proposed(per["active"]),
-        "in_force_fixed_db": fixed,
-        "in_force_arm_db": arm,
+        "in_force_fixed_db": None if fixed is None else list(fixed),
+        "in_force_arm_db": None if arm is None else list(arm),
         "pass_rate_in_force": sum(passed) / len(every) if every and len(passed) == 2 else None,
         "pass_rate_in_force_static": static_rate,
         "pass_rate_in_force_active": active_rate,
@@ -149,10 +204,10 @@ def _row(results: list[dict[str, Any]], name: str, seeds: list[int]) -> dict[str
         for seed in seeds:
             rest = [s for s in seeds if s != seed]
             held_out[str(seed)] = {
-                "fixed_db": (g_fixed := _proposed(_qualities(results, name, "static", rest))),
-                "arm_db": (g_arm := _proposed(_qualities(results, name, "active", rest))),
-                "pass_rate_static": _pass_rate(_qualities(results, name, "static", [seed]), g_fixed),
-                "pass_rate_active": _pass_rate(_qualities(results, name, "active", [seed]), g_arm),
+                "fixed_db": (g_fixed := _proposed(_windows(results, name, "static", rest))),
+                "arm_db": (g_arm := _proposed(_windows(results, name, "active", rest))),
+                "pass_rate_static": _pass_rate(_windows(results, name, "static", [seed]), g_fixed),
+                "pass_rate_active": _pass_rate(_windows(results, name, "active", [seed]), g_arm),
             }
         row["held_out"] = held_out
         row["held_out_worst_pass_rate"] = max(
@@ -197,8 +252,11 @@ def run_gates(
         "subjects": subjects,
         "subjects_pooled": subjects * len(seeds),
         "duration_s": duration_s,
-        "rule": f"per mount, the {PERCENTILE:g}th percentile of heart-free HR quality rounded up to 0.1 dB: "
-        "static for a fixed mount, active for the arm",
+        "rule": f"per mount and rate band, the {PERCENTILE:g}th percentile of the HR quality of the heart-free "
+        "windows whose HR fell in the band (the one over every band where a band holds "
+        f"fewer than {MIN_BAND_WINDOWS}), at most {BAND_FLOOR_BELOW_DB:g} dB below the one over every band, "
+        "rounded up to 0.1 dB: static for a fixed mount, active for the arm",
+        "rate_edges_bpm": list(HR_GATE_RATE_EDGES_BPM),
         "rows": [_row(results, name, seeds) for name in chosen],
         "seconds": round(time.monotonic() - started, 1),
         "environment": environment(),

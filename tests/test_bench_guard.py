@@ -45,7 +45,12 @@ pytestmark = pytest.mark.slow
 # 55 bpm subject is read at 1.5 times its rate in 8 of 16 active windows (4 before), the error mode the
 # clipped systolic peaks had hidden here; on the 72 development subjects of the change's record that
 # mode fell (active 14 -> 10 windows). The active every-window bound went 6.0 -> 9.5 bpm (1.5x, the rule
-# above), with that disclosed in docs/results.md; the other bounds are unchanged.
+# above), with that disclosed in docs/results.md; the other bounds are unchanged. One HR gate per rate
+# band, none more than 3 dB below the gate over every band (2026-12-24; ours fixed -1.8 -> -2.6 / -1.2 /
+# -3.9 / -4.8 dB, on the arm -4.9 -> -4.1 / -4.0 / -6.7 / -7.9): gated static 0.25 bpm at 78 %, active
+# 0.32 at 69 %; every-window figures unchanged; bounds unchanged. (Without the floor, tried before it,
+# the fastest band's gate was -9.9 dB and this set's static gated MAE 3.60 bpm: its 55 bpm subject read
+# at 1.5 times passed there.)
 HR_ALL_BOUND_BPM = 7.5
 BI_ALL_BOUND_S = 0.15
 GATED_COVERAGE_MIN = 0.45

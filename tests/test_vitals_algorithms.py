@@ -35,9 +35,11 @@ from activevital.services.vitals.algorithms.ti import TI, remove_impulses
 from activevital.services.vitals.dsp.hampel import hampel
 from activevital.services.vitals.dsp.spectrum import band_limited_waveform
 from activevital.services.vitals.quality import (
+    HR_GATE_RATE_EDGES_BPM,
     HR_QUALITY_THRESHOLDS,
     HR_QUALITY_THRESHOLDS_ON_ARM,
     hr_quality_threshold,
+    hr_rate_band,
 )
 
 FS = 20.0
@@ -61,12 +63,22 @@ def test_registry_lists_every_algorithm_and_refuses_unknown_names() -> None:
         algorithms.get("music")
 
 
-def test_every_algorithm_has_its_own_hr_gate_on_each_mount() -> None:
+def test_every_algorithm_has_its_own_hr_gate_on_each_mount_and_rate_band() -> None:
     assert set(HR_QUALITY_THRESHOLDS) == set(HR_QUALITY_THRESHOLDS_ON_ARM) == set(NAMES)
-    assert hr_quality_threshold("ti") == HR_QUALITY_THRESHOLDS["ti"]
-    assert hr_quality_threshold("ti", "arm") == HR_QUALITY_THRESHOLDS_ON_ARM["ti"]
+    bands = len(HR_GATE_RATE_EDGES_BPM) + 1
+    assert list(HR_GATE_RATE_EDGES_BPM) == sorted(HR_GATE_RATE_EDGES_BPM)
+    for table in (HR_QUALITY_THRESHOLDS, HR_QUALITY_THRESHOLDS_ON_ARM):
+        assert all(len(gates) == bands for gates in table.values())
+    # a rate below the first edge takes the first band's gate, an edge starts the band above it
+    first, second = HR_GATE_RATE_EDGES_BPM[0], HR_GATE_RATE_EDGES_BPM[1]
+    for hr, band in ((first - 0.1, 0), (first, 1), (second - 0.1, 1), (second, 2), (200.0, bands - 1)):
+        assert hr_rate_band(hr) == band
+        assert hr_quality_threshold("ti", hr_bpm=hr) == HR_QUALITY_THRESHOLDS["ti"][band]
+        assert hr_quality_threshold("ti", "arm", hr_bpm=hr) == HR_QUALITY_THRESHOLDS_ON_ARM["ti"][band]
     with pytest.raises(KeyError, match="music"):
-        hr_quality_threshold("music")
+        hr_quality_threshold("music", hr_bpm=70.0)
+    with pytest.raises(ValueError, match="finite"):
+        hr_quality_threshold("ti", hr_bpm=float("nan"))
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -381,7 +393,9 @@ def test_ours_finds_a_weak_heart_under_slow_harmonic_rich_breathing_the_paper_ce
     phase = phase_of(breathing + heart, noise_rad=0.02)
     ours = ActiveVital().estimate(phase, FS, WAVELENGTH)
     assert ours.hr_bpm == pytest.approx(66.0, abs=1.0)
-    assert ours.hr_quality_db is not None and ours.hr_quality_db > hr_quality_threshold("activevital")
+    assert ours.hr_quality_db is not None and ours.hr_quality_db > hr_quality_threshold(
+        "activevital", hr_bpm=ours.hr_bpm
+    )
     assert abs(ActiveVitalPaper().estimate(phase, FS, WAVELENGTH).hr_bpm - 66.0) > 8.0
 
 

@@ -374,10 +374,40 @@ def test_each_algorithm_is_gated_by_its_own_threshold_unless_the_setting_overrid
     assert all(e.hr_valid for e in baseline)
     qualities = [e.hr_quality_db for e in baseline]
     # raise this algorithm's own threshold above its best window: every HR is held
-    monkeypatch.setitem(quality.HR_QUALITY_THRESHOLDS, name, max(qualities) + 1.0)
+    bands = len(quality.HR_GATE_RATE_EDGES_BPM) + 1
+    monkeypatch.setitem(quality.HR_QUALITY_THRESHOLDS, name, (max(qualities) + 1.0,) * bands)
     assert not any(e.hr_valid for e in estimates())
     # the setting overrides the table for one run
     assert all(e.hr_valid for e in estimates(hr_min_quality_db=min(qualities) - 1.0))
+
+
+def test_a_window_is_gated_by_the_gate_of_its_own_rate_band(recording, monkeypatch) -> None:
+    """``HR_QUALITY_THRESHOLDS`` holds one gate per rate band; the window's HR picks which one holds."""
+    from activevital.services.vitals import quality
+
+    config, frames = recording
+    name = "second-order-de"
+
+    def estimates() -> list:
+        pipeline = VitalsPipeline(VitalsSettings(algorithm=name))
+        pipeline.set_config(config)
+        return [e for e, _ in run(pipeline, frames)]
+
+    baseline = estimates()
+    bands = {quality.hr_rate_band(e.hr_ungated_bpm) for e in baseline}
+    assert len(bands) == 1  # one steady heart: every window in one band
+    (band,) = bands
+    count = len(quality.HR_GATE_RATE_EDGES_BPM) + 1
+    open_gate, shut = -100.0, 100.0
+    # shut only in the windows' band: none passes; shut everywhere else: all pass
+    monkeypatch.setitem(
+        quality.HR_QUALITY_THRESHOLDS, name, tuple(shut if k == band else open_gate for k in range(count))
+    )
+    assert not any(e.hr_valid for e in estimates())
+    monkeypatch.setitem(
+        quality.HR_QUALITY_THRESHOLDS, name, tuple(open_gate if k == band else shut for k in range(count))
+    )
+    assert all(e.hr_valid for e in estimates())
 
 
 def test_a_radar_on_the_arm_takes_the_arm_gate_and_a_fixed_mount_the_fixed_one(
@@ -409,14 +439,15 @@ def test_a_radar_on_the_arm_takes_the_arm_gate_and_a_fixed_mount_the_fixed_one(
         return out
 
     qualities = [e.hr_quality_db for e in estimates(arm=False)]
-    monkeypatch.setitem(quality.HR_QUALITY_THRESHOLDS, name, max(qualities) + 1.0)
-    monkeypatch.setitem(quality.HR_QUALITY_THRESHOLDS_ON_ARM, name, min(qualities) - 1.0)
+    bands = len(quality.HR_GATE_RATE_EDGES_BPM) + 1
+    monkeypatch.setitem(quality.HR_QUALITY_THRESHOLDS, name, (max(qualities) + 1.0,) * bands)
+    monkeypatch.setitem(quality.HR_QUALITY_THRESHOLDS_ON_ARM, name, (min(qualities) - 1.0,) * bands)
     fixed, on_arm = estimates(arm=False), estimates(arm=True)
     assert [e.hr_quality_db for e in on_arm] == qualities  # the same windows, only the gate differs
     assert not any(e.hr_valid for e in fixed)
     assert all(e.hr_valid for e in on_arm)
     with pytest.raises(ValueError, match="mount"):
-        quality.hr_quality_threshold(name, "tripod")  # type: ignore[arg-type]
+        quality.hr_quality_threshold(name, "tripod", hr_bpm=70.0)  # type: ignore[arg-type]
 
 
 class Recorder:

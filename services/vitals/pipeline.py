@@ -112,7 +112,8 @@ class VitalsSettings(BaseModel):
     hr_min_quality_db: float | None = Field(
         default=None,
         description="[dB] HR quality needed for hr_valid; None: the algorithm's own threshold for "
-        "its mount (quality.HR_QUALITY_THRESHOLDS fixed, HR_QUALITY_THRESHOLDS_ON_ARM with arm states)",
+        "its mount and the window's rate band (quality.HR_QUALITY_THRESHOLDS fixed, "
+        "HR_QUALITY_THRESHOLDS_ON_ARM with arm states); a number: that gate at every rate",
     )
     br_min_quality_db: float = Field(
         default=6.0, description="[dB] respiration peak-to-floor needed for br_valid"
@@ -829,9 +830,11 @@ class VitalsPipeline:
             breath_mm = result.breath_mm.astype(np.float32)
             heart_mm = result.heart_mm.astype(np.float32)
         hr_gate = s.hr_min_quality_db
-        if hr_gate is None:
-            hr_gate = hr_quality_threshold(s.algorithm, "arm" if self._on_arm(begin_ns, end_ns) else "fixed")
-        hr_ok = hr is not None and hr_quality is not None and hr_quality >= hr_gate
+        if hr_gate is None and hr is not None:
+            hr_gate = hr_quality_threshold(
+                s.algorithm, "arm" if self._on_arm(begin_ns, end_ns) else "fixed", hr_bpm=hr
+            )
+        hr_ok = hr is not None and hr_quality is not None and hr_gate is not None and hr_quality >= hr_gate
         br_ok = br is not None and br_quality is not None and br_quality >= s.br_min_quality_db
         if result is not None and (not hr_ok or not br_ok):
             flags.append("low_quality")

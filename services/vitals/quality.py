@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import bisect
+import math
 from enum import IntFlag
 from typing import Literal
 
 import numpy as np
 
 __all__ = [
+    "HR_GATE_RATE_EDGES_BPM",
     "HR_MAX_JUMP_BPM",
     "HR_QUALITY_THRESHOLDS",
     "HR_QUALITY_THRESHOLDS_ON_ARM",
@@ -17,51 +20,63 @@ __all__ = [
     "body_motion",
     "frame_defects",
     "hr_quality_threshold",
+    "hr_rate_band",
     "peak_to_floor_db",
 ]
 
-HR_QUALITY_THRESHOLDS: dict[str, float] = {
-    "activevital": -1.8,
-    "activevital-paper": 12.6,
-    "second-order-de": -7.8,
-    "bandpass": 18.7,
-    "scattering-model": 16.9,
-    "ti": 0.9,
+HR_GATE_RATE_EDGES_BPM: tuple[float, ...] = (60.0, 70.0, 80.0)
+"""[bpm] the HR gate's rate bands: below 60, 60-70, 70-80 and from 80 bpm on. Each algorithm has one gate
+per band, set on the heart-free windows whose (wrong) rate fell in it [A, V]. Why: where a window without
+a heartbeat finds its period is not spread over the heart band but a property of the chain (ours: 87 %
+of the heart-free windows of development seeds 1000, 1100, 1800 and 1900 at 55-80 bpm, where the
+band-passed second derivative of a breathing chest rings; 2-7 % from 80 bpm on), so one gate over all
+rates failed the fast hearts to keep out the slow rates' noise. A gate per band passes at most 10 % of
+the heart-free windows in each band, and so of all of them; no band's gate lies more than
+:data:`~activevital.evaluation.gates.BAND_FLOOR_BELOW_DB` below the gate over every band, because what
+passes a band that heart-free windows seldom reach is a heart read at a multiple of its rate. Chosen on
+development seeds 1000, 1100, 1800, 1900, 1910 and 1920, each scored under the gates of the other five
+(docs/results.md)."""
+
+HR_QUALITY_THRESHOLDS: dict[str, tuple[float, ...]] = {
+    "activevital": (-2.6, -1.2, -3.9, -4.8),
+    "activevital-paper": (12.6, 12.6, 12.6, 11.5),
+    "second-order-de": (-8.6, -7.4, -8.7, -7.2),
+    "bandpass": (18.7, 18.3, 18.9, 18.7),
+    "scattering-model": (17.2, 15.2, 13.9, 16.9),
+    "ti": (0.8, 1.4, 0.2, 0.9),
 }
-"""[dB] per algorithm: the HR quality (``AlgorithmResult.hr_quality_db``, each algorithm's own figure, see
-its class) at or above which a window's HR is valid when the radar is on a fixed mount (the pipeline is
-handed no arm state; on the arm, :data:`HR_QUALITY_THRESHOLDS_ON_ARM`). Each is its algorithm's static
-90th percentile of quality on heart-free control windows (``heart.present = false``) of the measurement
-span, rounded up to 0.1 dB, so that at most 10 % of them pass; the arm's is the active one, so that the
-same holds there: ``activevital bench gates --workers 2 --json`` (SIMULATED, development seeds 1000,
-1100, 1800, 1900, 1910 and 1920 pooled, 16 subjects each x 75 s per paradigm, each subject's yaw drawn
-from its own seed, each radar frame at the arm's pose at its own stamp, the controller's hold
-hysteresis, our heart branch turned back by the radar board's IMU (over-subtraction 2), with the
-moving-RMS gain, the 0.8-6.0 Hz band and the lowest-breath-harmonic rule of step 6a; 471 s). Pooled /
-static / active: activevital -3.15 / -1.84 / -4.91, activevital-paper 12.37 / 12.53 / 12.15,
-second-order-de -8.49 / -7.84 / -9.25, bandpass 18.29 / 18.61 / 17.95, scattering-model 16.39 / 16.85 /
-16.01, ti 0.72 / 0.86 / 0.47 dB. One seed's draw of 16 subjects passes 3-21 % under the gates of the
-other five (the JSON's ``held_out``; ours 3.8-15.4 %); the check seed 1930, used for nothing else,
-passes 4.7 / 4.5 % of ours (static / active) and 3.0-12.9 % of the baselines'. Until the fourteenth
-report run the rule took the pooled 90th percentile of 8 subjects, until the eighteenth the higher of
-the static and active ones for both mounts, until the nineteenth one seed's 16 subjects
-(docs/results.md). The figures differ in kind: ``activevital`` and ``second-order-de`` report an
-autocorrelation confidence (r = 0.5 is 0 dB), ``ti`` TI's energy ratio, the others a spectral
-peak-to-floor ratio. The pipeline setting ``hr_min_quality_db`` overrides both tables for one run."""
+"""[dB] per algorithm and rate band (:data:`HR_GATE_RATE_EDGES_BPM`): the HR quality
+(``AlgorithmResult.hr_quality_db``, each algorithm's own figure, see its class) at or above which a
+window's HR is valid when the radar is on a fixed mount (the pipeline is handed no arm state; on the arm,
+:data:`HR_QUALITY_THRESHOLDS_ON_ARM`), by the band the window's HR falls in. Each is the 90th percentile
+of its algorithm's quality over the static heart-free control windows (``heart.present = false``) of
+the measurement span whose HR fell in that band, so that at most 10 % of them pass; a band with fewer
+than :data:`~activevital.evaluation.gates.MIN_BAND_WINDOWS` such windows takes the percentile over every
+band, and none lies more than :data:`~activevital.evaluation.gates.BAND_FLOOR_BELOW_DB` below that one;
+rounded up to 0.1 dB. The arm's is the same over the active windows. Calibrated by
+``activevital bench gates --workers 2 --json`` (SIMULATED, development seeds 1000, 1100, 1800, 1900,
+1910 and 1920 pooled, 16 subjects each x 75 s per paradigm, 576 s). Ours: the static 90th percentiles
+per band -2.64 / -1.27 / -3.95 / -9.75 dB over 407 / 1290 / 330 / 60 windows, -1.89 over every band,
+so the fastest band's gate is the floor, -4.8; on the arm -4.19 / -4.08 / -6.72 / -10.60 over 341 /
+1226 / 485 / 191 windows, -4.91 over every band, the fastest band -7.9. A seed's draw of 16 subjects
+passes 2.4-14.5 % of ours under the gates of the other five (the JSON's ``held_out``; one gate per
+mount: 3.8-15.4 %). The figures differ in kind:
+``activevital`` and ``second-order-de`` report an autocorrelation confidence (r = 0.5 is 0 dB), ``ti``
+TI's energy ratio, the others a spectral peak-to-floor ratio. The pipeline setting
+``hr_min_quality_db`` overrides both tables, at every rate, for one run. Until the twenty-second report
+run one gate served every rate (-1.8 dB for ours here, -4.9 on the arm; docs/results.md)."""
 
-
-HR_QUALITY_THRESHOLDS_ON_ARM: dict[str, float] = {
-    "activevital": -4.9,
-    "activevital-paper": 12.2,
-    "second-order-de": -9.2,
-    "bandpass": 18.0,
-    "scattering-model": 16.1,
-    "ti": 0.5,
+HR_QUALITY_THRESHOLDS_ON_ARM: dict[str, tuple[float, ...]] = {
+    "activevital": (-4.1, -4.0, -6.7, -7.9),
+    "activevital-paper": (12.2, 12.2, 12.3, 9.7),
+    "second-order-de": (-9.5, -8.9, -9.3, -11.6),
+    "bandpass": (18.1, 17.9, 16.1, 18.0),
+    "scattering-model": (16.6, 14.3, 13.1, 13.1),
+    "ti": (0.4, 1.0, -0.6, -2.5),
 }
-"""[dB] per algorithm: the HR gate of a radar on the arm (the pipeline is handed arm states within the
-window or the one before it), the 90th percentile of quality on the active heart-free control windows
-from the first hold, rounded up to 0.1 dB, by the run and rule of :data:`HR_QUALITY_THRESHOLDS`."""
-
+"""[dB] per algorithm and rate band: the HR gate of a radar on the arm (the pipeline is handed arm states
+within the window or the one before it), from the active heart-free control windows from the first
+hold, by the run and rule of :data:`HR_QUALITY_THRESHOLDS`."""
 
 HR_MAX_JUMP_BPM: dict[str, float] = {"activevital": 15.0}
 """[bpm] per algorithm: the pipeline's HR-jump rule (a valid HR this far from the last valid one is held
@@ -72,24 +87,33 @@ paper's chain and the baselines: their sources describe none). The pipeline sett
 0.84 at 64.3 % without; active unchanged)."""
 
 
-def hr_quality_threshold(algorithm: str, mount: Literal["fixed", "arm"] = "fixed") -> float:
-    """The HR gate [dB] of ``algorithm`` for a radar on a fixed mount (:data:`HR_QUALITY_THRESHOLDS`) or
-    on the arm (:data:`HR_QUALITY_THRESHOLDS_ON_ARM`).
+def hr_rate_band(hr_bpm: float) -> int:
+    """Index of the rate band of :data:`HR_GATE_RATE_EDGES_BPM` that ``hr_bpm`` falls in (an edge starts
+    the band above it)."""
+    return bisect.bisect_right(HR_GATE_RATE_EDGES_BPM, hr_bpm)
+
+
+def hr_quality_threshold(algorithm: str, mount: Literal["fixed", "arm"] = "fixed", *, hr_bpm: float) -> float:
+    """The HR gate [dB] of ``algorithm`` for a window whose HR is ``hr_bpm``, with the radar on a fixed
+    mount (:data:`HR_QUALITY_THRESHOLDS`) or on the arm (:data:`HR_QUALITY_THRESHOLDS_ON_ARM`).
 
     Raises
     ------
     KeyError
         For a name without a threshold (every registered algorithm has both; a test checks it).
     ValueError
-        For a mount other than ``fixed`` or ``arm``.
+        For a mount other than ``fixed`` or ``arm``, or an HR that is not a finite number.
     """
     tables = {"fixed": HR_QUALITY_THRESHOLDS, "arm": HR_QUALITY_THRESHOLDS_ON_ARM}
     if mount not in tables:
         raise ValueError(f"mount must be 'fixed' or 'arm', got {mount!r}")
+    if not math.isfinite(hr_bpm):
+        raise ValueError(f"hr_bpm must be a finite rate, got {hr_bpm!r}")
     try:
-        return tables[mount][algorithm]
+        gates = tables[mount][algorithm]
     except KeyError:
         raise KeyError(f"no HR quality threshold for algorithm {algorithm!r} on a {mount} mount") from None
+    return gates[hr_rate_band(hr_bpm)]
 
 
 class FrameDefect(IntFlag):

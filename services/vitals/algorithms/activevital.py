@@ -229,8 +229,9 @@ class ActiveVital:
        ``breath_tolerance_hz`` of the 2nd or 3rd harmonic of the window's respiration line gets no
        quality and the flag ``breath_harmonic`` (:func:`on_breath_harmonic`) [A].
     7. The HR gate is the algorithm's entry in :data:`~..quality.HR_QUALITY_THRESHOLDS` (fixed mount) or
-       :data:`~..quality.HR_QUALITY_THRESHOLDS_ON_ARM` (on the arm), chosen on heart-free windows (see
-       there).
+       :data:`~..quality.HR_QUALITY_THRESHOLDS_ON_ARM` (on the arm) for the window's rate band, chosen on
+       heart-free windows (see there): this chain's heart-free windows find their period mostly at
+       55-80 bpm, so its gates there are high and from 80 bpm on lower (by at most 3 dB).
     8. Respiration: ``Δφ`` integrated back to displacement (cumsum), band-passed 0.1–0.6 Hz in the
        frequency domain, breath peaks by ``find_peaks`` (distance 0.6 / f_r, prominence 0.3 IQR,
        parabolic refinement) [A]; ``BR = 60 (K-1) / (t_K - t_1)`` [P]. With the arm's poses

@@ -73,7 +73,8 @@ class AlgorithmResult:
         [dB] the algorithm's own confidence in its heart / respiration line (most use the spectral
         peak-to-floor ratio; each class says which); the HR gate compares ``hr_quality_db`` with the
         algorithm's threshold in :data:`~..quality.HR_QUALITY_THRESHOLDS` (a fixed mount) or
-        :data:`~..quality.HR_QUALITY_THRESHOLDS_ON_ARM` (the radar on the arm).
+        :data:`~..quality.HR_QUALITY_THRESHOLDS_ON_ARM` (the radar on the arm) for the rate band
+        ``hr_bpm`` falls in (:data:`~..quality.HR_GATE_RATE_EDGES_BPM`).
     breath_mm, heart_mm : numpy.ndarray
         [mm] band-passed chest displacement toward the radar, one sample per frame.
     flags : list of str
