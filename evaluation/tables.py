@@ -648,7 +648,7 @@ def run_tables(
         "environment": environment(),
     }
     try:
-        result["figures"] = [str(p) for p in _figures(results, stats, out_dir)]
+        result["figures"] = [str(p) for p in _figures(results, stats, out_dir, paired, seeds)]
     except ImportError:
         result["figures"] = []
     return result
@@ -815,7 +815,13 @@ def markdown(
     return "\n".join(lines)
 
 
-def _figures(results: list[dict[str, Any]], stats: list[dict[str, Any]], out_dir: Path) -> list[Path]:
+def _figures(
+    results: list[dict[str, Any]],
+    stats: list[dict[str, Any]],
+    out_dir: Path,
+    paired: list[dict[str, Any]] | None = None,
+    seeds: dict[str, Any] | None = None,
+) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -885,8 +891,45 @@ def _figures(results: list[dict[str, Any]], stats: list[dict[str, Any]], out_dir
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
 
+    if paired:
+        paths.append(_figure_paired(paired, out_dir, seeds or {}))
     paths.append(_figure5(results, out_dir))
     return paths
+
+
+def _figure_paired(paired: list[dict[str, Any]], out_dir: Path, seeds: dict[str, Any]) -> Path:
+    """Each other chain's every-window HR MAE minus ours with its paired 95 % interval, per paradigm: a
+    bar right of zero that does not touch it is a chain ours is shown to beat."""
+    import matplotlib.pyplot as plt
+
+    paradigms = [p for p in PARADIGMS if any(r["paradigm"] == p for r in paired)]
+    fig, axes = plt.subplots(
+        1, len(paradigms), figsize=(4.2 * len(paradigms), 3.2), sharey=True, squeeze=False
+    )
+    for ax, paradigm in zip(axes[0], paradigms, strict=True):
+        chosen = [r for r in paired if r["paradigm"] == paradigm]
+        y = np.arange(len(chosen))
+        diff = np.array([r["hr_mae_difference_bpm"] for r in chosen])
+        lo = np.array([r["hr_mae_difference_ci95_bpm"][0] for r in chosen])
+        hi = np.array([r["hr_mae_difference_ci95_bpm"][1] for r in chosen])
+        colors = ["C2" if r["reference_lower_shown"] else "0.5" for r in chosen]
+        ax.hlines(y, lo, hi, colors=colors, lw=2)
+        ax.scatter(diff, y, c=colors, zorder=3)
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_yticks(y, [r["algorithm"] for r in chosen])
+        ax.invert_yaxis()
+        ax.set_title(paradigm)
+        ax.set_xlabel("HR MAE, theirs minus ours [bpm]")
+    fig.suptitle(
+        f"SIMULATED, seed {seeds.get('subjects', '?')}: every window, paired over the same subjects "
+        "(95 % bootstrap; green: ours shown lower)",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    path = out_dir / "fig_paired_differences.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def figure5_data(rec: Recording, estimate: VitalsEstimate) -> dict[str, Any]:

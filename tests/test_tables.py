@@ -185,3 +185,26 @@ def test_the_paired_interval_shows_a_uniform_gain_the_two_maes_intervals_cannot(
     assert targets["ours_best_hr_not_shown_against"] == {"static": ["ti"], "proximity": [], "active": []}
     rows[1]["reference_lower_shown"] = True
     assert tables.check_targets([], [], stats, rows)["ours_best_hr_shown"] is True
+
+
+def test_the_paired_figure_draws_one_panel_per_paradigm_compared(tmp_path) -> None:
+    rows = [
+        {
+            "paradigm": paradigm,
+            "algorithm": name,
+            "hr_mae_difference_bpm": diff,
+            "hr_mae_difference_ci95_bpm": [diff - 1.0, diff + 1.0],
+            "reference_lower_shown": diff - 1.0 > 0,
+        }
+        for paradigm, name, diff in (
+            ("static", "ti", 3.0),
+            ("static", "bandpass", 0.5),
+            ("active", "ti", 2.0),
+        )
+    ]
+    import matplotlib.image
+
+    path = tables._figure_paired(rows, tmp_path, {"subjects": 1000})
+    assert path == tmp_path / "fig_paired_differences.png"
+    height, width = matplotlib.image.imread(path).shape[:2]
+    assert 2.0 < width / height < 3.2  # two panels side by side (static and active; no proximity row)
