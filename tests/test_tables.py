@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 
 from activevital.evaluation import tables
 from activevital.services.vitals import algorithms
@@ -208,3 +209,29 @@ def test_the_paired_figure_draws_one_panel_per_paradigm_compared(tmp_path) -> No
     assert path == tmp_path / "fig_paired_differences.png"
     height, width = matplotlib.image.imread(path).shape[:2]
     assert 2.0 < width / height < 3.2  # two panels side by side (static and active; no proximity row)
+
+
+def test_paired_rows_compare_the_same_subjects_scored_as_the_tables_score_them() -> None:
+    names = ["activevital", "second-order-de"]
+    scenarios = tables.random_scenarios(2, 1003, duration_s=24.0)
+    results = [
+        r
+        for i, s in enumerate(scenarios)
+        for r in tables._subject_task((s, 1003 + i, 24.0, names, ("static",)))
+    ]
+    (row,) = tables.paired_rows(results, names)  # one paradigm simulated, one other chain
+    assert (row["paradigm"], row["reference"], row["algorithm"]) == (
+        "static",
+        "activevital",
+        "second-order-de",
+    )
+    assert row["subjects"] == 2 and 0 <= row["reference_lower_subjects"] <= 2
+    ours, theirs = (
+        next(r for r in tables.score_rows(results, names, "all", {}) if r["algorithm"] == n) for n in names
+    )
+    # the pooled difference is that of the every-window table's two MAEs
+    assert row["hr_mae_difference_bpm"] == pytest.approx(theirs["hr_mae_bpm"] - ours["hr_mae_bpm"])
+    lo, hi = row["hr_mae_difference_ci95_bpm"]
+    assert lo <= row["hr_mae_difference_bpm"] <= hi
+    assert row["reference_lower_shown"] == (lo > 0)
+    assert tables.paired_rows(results, ["activevital"]) == []  # nothing to compare with
