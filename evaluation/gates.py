@@ -102,8 +102,9 @@ def _p90(values: list[float]) -> float | None:
     return float(np.percentile(values, PERCENTILE)) if values else None
 
 
-def _rounded_up(value: float | None) -> float | None:
-    return math.ceil(value * 10.0 - 1e-9) / 10.0 if value is not None else None
+def _round_up(value: float) -> float:
+    """``value`` rounded up to 0.1 dB (a gate never lies below its percentile)."""
+    return math.ceil(value * 10.0 - 1e-9) / 10.0
 
 
 def _scored(windows: list[Window]) -> list[tuple[float, float]]:
@@ -167,9 +168,10 @@ def _proposed(windows: list[Window]) -> list[float] | None:
         return None
     gates = []
     for band in _by_band(windows):
-        own = _p90(band) if len(band) >= MIN_BAND_WINDOWS else every
-        gates.append(_rounded_up(max(own if own is not None else every, every - BAND_FLOOR_BELOW_DB)))
-    return gates  # type: ignore[return-value]
+        own = _p90(band) if len(band) >= MIN_BAND_WINDOWS else None
+        gate = max(every if own is None else own, every - BAND_FLOOR_BELOW_DB)
+        gates.append(_round_up(gate))
+    return gates
 
 
 def _row(results: list[dict[str, Any]], name: str, seeds: list[int]) -> dict[str, Any]:

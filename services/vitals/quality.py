@@ -29,7 +29,8 @@ HR_GATE_RATE_EDGES_BPM: tuple[float, ...] = (60.0, 70.0, 80.0)
 per band, set on the heart-free windows whose (wrong) rate fell in it [A, V]. Why: where a window without
 a heartbeat finds its period is not spread over the heart band but a property of the chain (ours: 87 %
 of the heart-free windows of development seeds 1000, 1100, 1800 and 1900 at 55-80 bpm, where the
-band-passed second derivative of a breathing chest rings; 2-7 % from 80 bpm on), so one gate over all
+band-passed second derivative of a breathing chest rings; 3 % on a fixed mount and 9 % on the arm from
+80 bpm on, of the six `GATE_SEEDS`), so one gate over all
 rates failed the fast hearts to keep out the slow rates' noise. A gate per band passes at most 10 % of
 the heart-free windows in each band, and so of all of them; no band's gate lies more than
 :data:`~activevital.evaluation.gates.BAND_FLOOR_BELOW_DB` below the gate over every band, because what
