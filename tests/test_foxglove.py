@@ -79,7 +79,7 @@ def test_a_foxglove_client_decodes_every_channel_of_the_live_demo(live_demo: dic
     undecoded = {
         k: {"messages": v.get("messages"), "error": v.get("error")}
         for k, v in topics.items()
-        if not v.get("decoded") or v.get("error")
+        if k in DEMO_TOPICS and (not v.get("decoded") or v.get("error"))
     }
     missing = sorted(set(DEMO_TOPICS) - set(topics))
     assert live_demo["client_rc"] == 0, (
@@ -87,8 +87,11 @@ def test_a_foxglove_client_decodes_every_channel_of_the_live_demo(live_demo: dic
         f"demo windows {live_demo['summary'].get('windows')}; demo log tail: {live_demo['demo_log'][-1500:]}"
     )
     assert live_demo["client"]["server"]["name"] == "ActiveVital fxdemo"
-    assert sorted(topics) == DEMO_TOPICS  # every advertised channel is one of ours, and all of ours came
-    for topic, entry in topics.items():
+    # every channel of the view is advertised (from the start, before any data), and every one the demo
+    # feeds decoded
+    assert sorted(topics) == sorted(t.TOPICS)
+    for topic in DEMO_TOPICS:
+        entry = topics[topic]
         assert entry["decoded"] and "error" not in entry, (topic, entry)
         expected = t.TOPICS[topic]
         if expected == "json":
@@ -284,5 +287,10 @@ def test_the_view_serves_wss_with_a_deployment_certificate(router_endpoint: str,
     finally:
         stop_process(view)
     assert client.returncode == 0, (out, err, (tmp_path / "view.log").read_text()[-2000:])
-    calibration = json.loads(out.strip().splitlines()[-1])["topics"][t.CALIBRATION]
+    topics = json.loads(out.strip().splitlines()[-1])["topics"]
+    calibration = topics[t.CALIBRATION]
     assert calibration["decoded"] and calibration["first"]["K"][0] == 500.0
+    # Only the calibration was published, yet every channel was advertised: the view opens them all
+    # before it listens, as a channel created while a client connects may never reach that client.
+    assert sorted(topics) == sorted(t.TOPICS)
+    assert all(entry["messages"] == 0 for topic, entry in topics.items() if topic != t.CALIBRATION)

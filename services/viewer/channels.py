@@ -41,6 +41,11 @@ class FoxgloveChannels:
         self._channels[topic] = channel
         return channel
 
+    def open(self, topics: list[str]) -> None:
+        """Create the channels of ``topics`` now (a live view does this before its server starts)."""
+        for topic in topics:
+            self._channel(topic)
+
     def log(self, topic: str, message: Any, log_time_ns: int | None = None) -> None:
         """Log one message on ``topic`` (log time [ns, Unix]; None: now)."""
         channel = self._channel(topic)

@@ -22,7 +22,13 @@ from activevital.common.errors import ConfigError
 from activevital.common.keys import Stream
 from activevital.common.service import ServiceContext, run_service
 from activevital.services.viewer.channels import FoxgloveChannels
-from activevital.services.viewer.mapping import DEFAULT_CAMERA_OFFSET_M, STREAMS, FoxgloveMapper
+from activevital.services.viewer.mapping import (
+    DEFAULT_CAMERA_OFFSET_M,
+    DEPTH,
+    STREAMS,
+    TOPICS,
+    FoxgloveMapper,
+)
 
 _LATEST_ONLY = (Stream.CAMERA_COLOR.value, Stream.CAMERA_DEPTH.value)
 
@@ -61,6 +67,11 @@ def _tls(settings: ViewerSettings) -> tuple[bytes | None, bytes | None]:
     return out[0], out[1]
 
 
+def served_topics(depth: bool) -> list[str]:
+    """Every topic the live view advertises (all of the mapper's; depth only when served)."""
+    return [topic for topic in TOPICS if depth or topic != DEPTH]
+
+
 def main(settings: ViewerSettings) -> int:
     """Serve the live view until SIGINT/SIGTERM."""
     cert, key = _tls(settings)
@@ -69,6 +80,12 @@ def main(settings: ViewerSettings) -> int:
         import foxglove
 
         context = foxglove.Context()
+        # Every channel exists before the server listens, so each client gets them all in its first
+        # advertisement. A channel created while a client connects can be refused to that client's
+        # subscription ("subscribe to unknown channel", foxglove-sdk 0.30.3: 3 of 90 tries here) and then
+        # never delivers to it; its topic stays empty in Foxglove until the user reconnects.
+        channels = FoxgloveChannels(context)
+        channels.open(served_topics(settings.depth))
         try:
             server = foxglove.start_server(
                 name=f"ActiveVital {settings.bus.robot_id}",
@@ -79,10 +96,10 @@ def main(settings: ViewerSettings) -> int:
                 tls_key=key,
             )
         except Exception as exc:  # the SDK's own error type: a taken port, a bad certificate
+            channels.close()
             raise ConfigError(
                 f"cannot serve the Foxglove view on {settings.host}:{settings.port}: {exc}"
             ) from None
-        channels = FoxgloveChannels(context)
         mapper = FoxgloveMapper(settings.camera_offset_m, settings.range_profile_every)
         scheme = "wss" if cert else "ws"
         ctx.detail["url"] = f"{scheme}://{settings.host}:{server.port}"
