@@ -82,8 +82,8 @@ def main(settings: ViewerSettings) -> int:
         context = foxglove.Context()
         # Every channel exists before the server listens, so each client gets them all in its first
         # advertisement. A channel created while a client connects can be refused to that client's
-        # subscription ("subscribe to unknown channel", foxglove-sdk 0.30.3: 3 of 90 tries here) and then
-        # never delivers to it; its topic stays empty in Foxglove until the user reconnects.
+        # subscription ("subscribe to unknown channel", foxglove-sdk 0.30.3, now and then) and then never
+        # delivers to it; its topic stays empty in Foxglove until the user reconnects.
         channels = FoxgloveChannels(context)
         channels.open(served_topics(settings.depth))
         try:
