@@ -63,6 +63,11 @@ BENCHMARKS: list[Benchmark] = [
         "activevital.evaluation.breath_harmonics",
         "breathing harmonics of the real BGT60TR13C recording beside the simulator's",
     ),
+    Benchmark(
+        "apnea",
+        "activevital.evaluation.apnea",
+        "the apnea alarm on simulated breath holds and hold-free controls",
+    ),
     Benchmark("align", "activevital.evaluation.alignment", "closed-loop alignment over seeded random starts"),
     Benchmark("perf", "activevital.benchmarks.bench", "speed of the codec, simulator and vitals chain"),
     Benchmark("codec", "activevital.benchmarks.codec_bench", "the codec against base64 JSON and raw bytes"),

@@ -67,6 +67,13 @@ class AlarmSettings(BaseModel):
         le=1.0,
         description="[-] a breath must reach this fraction of the median excursion of the last minute's breaths",
     )
+    breath_floor_breaths: int = Field(
+        default=3,
+        ge=1,
+        description="[-] the relative floors (breath_min_fraction, inhalation_min_fraction) apply once the last "
+        "minute holds this many breaths: one outsized first excursion (an arm still settling) must not refuse "
+        "every normal breath after it",
+    )
     inhalation_min_fraction: float = Field(
         default=0.6,
         ge=0.0,
@@ -447,7 +454,7 @@ class AlarmMonitor:
         s = self.settings
         recent = [e for t, e in self._excursions if t >= at_ns - 60 * _NS and np.isfinite(e)]
         floor = s.breath_min_mm
-        if recent:
+        if len(recent) >= s.breath_floor_breaths:
             share = s.breath_min_fraction if fraction is None else fraction
             floor = max(floor, share * float(np.median(recent)))
         return floor

@@ -1,0 +1,63 @@
+"""``bench apnea``: a simulated breath hold through the vitals pipeline and the alarm core.
+
+The small run is SIMULATED, development seed 1003, its first subject, static (80 s with a 30 s hold from
+40 s, and the same 80 s without it).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from activevital.common.errors import ConfigError
+from activevital.evaluation import apnea
+from activevital.sim.scenario import random_scenarios
+
+
+def _scenario():
+    return random_scenarios(1, 1003, duration_s=max(apnea.recording_s(p) for p in apnea.PARADIGMS))[0]
+
+
+def test_the_hold_starts_the_same_time_into_each_paradigms_measurement_and_the_control_has_none() -> None:
+    scenario = _scenario()
+    for paradigm in apnea.PARADIGMS:
+        (hold,) = apnea.placed(scenario, paradigm, hold=True).subject.apneas
+        assert hold.duration_s == apnea.HOLD_S
+        assert hold.start_s == apnea.HOLD_AT_S + (0.0 if paradigm == "static" else apnea.ALIGN_BUDGET_S)
+        assert apnea.placed(scenario, paradigm, hold=False).subject.apneas == []
+        assert apnea.recording_s(paradigm) == hold.start_s + apnea.HOLD_S + apnea.AFTER_S
+    assert apnea.placed(scenario, "active", hold=True).subject.yaw_deg != 0.0  # turned, as bench tables
+
+
+def test_an_unknown_algorithm_is_one_clear_error() -> None:
+    with pytest.raises(ConfigError, match="unknown algorithm 'nope'"):
+        apnea.run_apnea(subjects=1, seed=1003, algorithm="nope")
+
+
+@pytest.mark.slow
+def test_a_held_breath_raises_the_apnea_on_time_and_the_control_raises_none() -> None:
+    result = apnea._task((_scenario(), "static", "activevital"))
+    json.dumps(result)
+    start, _ = result["hold_s"]
+    assert start - 8.0 < result["threshold_s"] - 20.0 < start  # the last true breath, before the hold
+    assert result["detected"] and -2.0 <= result["latency_s"] <= 10.0, result
+    assert result["breaths_in_hold"] == 0
+    assert result["early_alarms"] == 0 and result["control_alarms"] == 0, result
+    rows = apnea.markdown(
+        [
+            {
+                "paradigm": "static",
+                "holds": 1,
+                "detected": 1,
+                "latency_median_s": result["latency_s"],
+                "latency_max_s": result["latency_s"],
+                "missed_holds_with_motion": 0,
+                "breaths_counted_in_holds": 0,
+                "false_alarms_before_hold": 0,
+                "false_alarms_in_controls": 0,
+                "control_hours": result["control_s"] / 3600.0,
+            }
+        ]
+    )
+    assert "| static | 1 of 1 |" in rows
