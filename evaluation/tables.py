@@ -1031,7 +1031,8 @@ def check_run_arguments(args, what: str) -> None:
     from activevital.common.errors import ConfigError
 
     if args.subjects < 1 or args.workers < 1 or getattr(args, "duration", 1.0) <= 0:
-        raise ConfigError(f"{what}: --subjects and --workers must be >= 1, --duration positive")
+        duration = ", --duration positive" if hasattr(args, "duration") else ""
+        raise ConfigError(f"{what}: --subjects and --workers must be >= 1{duration}")
 
 
 def add_arguments(parser) -> None:

@@ -6,6 +6,7 @@ The small run is SIMULATED, development seed 1003, its first subject, static (80
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import pytest
@@ -30,9 +31,13 @@ def test_the_hold_starts_the_same_time_into_each_paradigms_measurement_and_the_c
     assert apnea.placed(scenario, "active", hold=True).subject.yaw_deg != 0.0  # turned, as bench tables
 
 
-def test_an_unknown_algorithm_is_one_clear_error() -> None:
+def test_an_unknown_algorithm_or_a_bad_count_is_one_clear_error() -> None:
     with pytest.raises(ConfigError, match="unknown algorithm 'nope'"):
         apnea.run_apnea(subjects=1, seed=1003, algorithm="nope")
+    parser = argparse.ArgumentParser()
+    apnea.add_arguments(parser)
+    with pytest.raises(ConfigError, match=r"--subjects and --workers must be >= 1$"):
+        apnea.run_benchmark(parser.parse_args(["--subjects", "0"]))
 
 
 @pytest.mark.slow
