@@ -46,6 +46,7 @@ from activevital.evaluation.tables import (
     turned_scenario,
 )
 from activevital.services.vitals import algorithms
+from activevital.services.vitals.alarms import AlarmMonitor, AlarmSettings
 from activevital.sim.scenario import Scenario, random_scenarios
 
 HOLD_AT_S = 40.0
@@ -59,6 +60,8 @@ LATE_S = 20.0
 DEFAULT_SUBJECTS = 12
 PARADIGMS = ("static", "active")
 _NS = 1_000_000_000
+_APNEA_S = AlarmSettings().apnea_s
+"""[s] the alarm core's default apnea threshold, which the bench runs with."""
 
 
 def hold_start_s(paradigm: str) -> float:
@@ -84,7 +87,6 @@ def run_alarm(rec, algorithm: str) -> tuple[list[float], list[float], list[float
     apnea raised, of every breath the alarm core counted (a peak the pipeline reported, once, with a
     breath's excursion: ``AlarmSettings.breath_min_fraction``) and the end of every window flagged with
     body motion (which pauses the apnea clock: such a window neither shows nor rules out a breath)."""
-    from activevital.services.vitals.alarms import AlarmMonitor, AlarmSettings
     from activevital.services.vitals.pipeline import VitalsPipeline, VitalsSettings
 
     pipeline = VitalsPipeline(VitalsSettings(algorithm=algorithm))
@@ -124,7 +126,7 @@ def _task(args: tuple[Scenario, str, str]) -> dict[str, Any]:
         breaths = _truth_series(rec.truths)[4]
         before = breaths[breaths < start]
         last = float(before[-1]) if before.size else start
-        threshold = last + 20.0
+        threshold = last + _APNEA_S
         mine = [t for t in raised if start <= t <= end + LATE_S]
         out.update(
             threshold_s=threshold,
@@ -189,7 +191,7 @@ def run_apnea(
         "seed": seed,
         "seeds": {"subjects": seed, "set": seed_set(seed)},
         "subjects": subjects,
-        "hold": {"at_s_into_measurement": HOLD_AT_S, "duration_s": HOLD_S, "apnea_s": 20.0},
+        "hold": {"at_s_into_measurement": HOLD_AT_S, "duration_s": HOLD_S, "apnea_s": _APNEA_S},
         "rows": rows,
         "recordings": results,
         "markdown": markdown(rows),
