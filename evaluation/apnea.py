@@ -41,6 +41,7 @@ from activevital.evaluation.tables import (
     add_run_arguments,
     check_run_arguments,
     context_messages,
+    environment,
     simulate,
     static_scenario,
     turned_scenario,
@@ -196,6 +197,7 @@ def run_apnea(
         "recordings": results,
         "markdown": markdown(rows),
         "seconds": round(time.monotonic() - started, 1),
+        "environment": environment(),
     }
 
 
