@@ -40,8 +40,8 @@ from activevital.evaluation.tables import (
     _with,
     add_run_arguments,
     check_run_arguments,
-    context_messages,
     environment,
+    pipeline_outputs,
     simulate,
     static_scenario,
     turned_scenario,
@@ -88,21 +88,12 @@ def run_alarm(rec, algorithm: str) -> tuple[list[float], list[float], list[float
     apnea raised, of every breath the alarm core counted (a peak the pipeline reported, once, with a
     breath's excursion: ``AlarmSettings.breath_min_fraction``) and the end of every window flagged with
     body motion (which pauses the apnea clock: such a window neither shows nor rules out a breath)."""
-    from activevital.services.vitals.pipeline import VitalsPipeline, VitalsSettings
-
-    pipeline = VitalsPipeline(VitalsSettings(algorithm=algorithm))
-    pipeline.set_config(rec.config)
     monitor = AlarmMonitor(AlarmSettings())
-    context = context_messages(rec)
     raised: list[float] = []
     moving: list[float] = []
-    i = 0
-    for frame in rec.frames:
-        while i < len(context) and context[i].header.stamp_ns <= frame.header.stamp_ns:
-            pipeline.push_context(context[i])
-            i += 1
+    for frame, results in pipeline_outputs(rec, algorithm):
         events = []
-        for estimate, waveform in pipeline.push_frame(frame):
+        for estimate, waveform in results:
             events += monitor.on_window(estimate, waveform)
             if estimate.motion:
                 moving.append(estimate.header.stamp_ns / _NS)

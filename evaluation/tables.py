@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -46,6 +47,7 @@ from activevital.common.messages import (
     RadarFrame,
     SimTruth,
     VitalsEstimate,
+    VitalsWaveform,
     vec3,
 )
 from activevital.evaluation.protocol import score_paper_protocol
@@ -220,6 +222,18 @@ def run_chain(
     ``variant`` runs that algorithm object in place of the one ``algorithm`` names (with the named one's
     gates), e.g. another reading of the paper's chain.
     """
+    return [e for _, results in pipeline_outputs(rec, algorithm, window_s, variant) for e, _ in results]
+
+
+def pipeline_outputs(
+    rec: Recording,
+    algorithm: str,
+    window_s: float | None = None,
+    variant: algorithms.Algorithm | None = None,
+) -> Iterator[tuple[RadarFrame, list[tuple[VitalsEstimate, VitalsWaveform]]]]:
+    """Each frame of ``rec`` with what the vitals pipeline made of it (the windows it completed, each an
+    estimate and its waveform), context messages interleaved by stamp as on the bus; see
+    :func:`run_chain` for ``variant``."""
     from activevital.services.vitals.pipeline import VitalsPipeline, VitalsSettings
 
     settings = (
@@ -230,14 +244,12 @@ def run_chain(
     pipeline = VitalsPipeline(settings, variant)
     pipeline.set_config(rec.config)
     context = context_messages(rec)
-    estimates: list[VitalsEstimate] = []
     i = 0
     for frame in rec.frames:
         while i < len(context) and context[i].header.stamp_ns <= frame.header.stamp_ns:
             pipeline.push_context(context[i])
             i += 1
-        estimates.extend(e for e, _ in pipeline.push_frame(frame))
-    return estimates
+        yield frame, pipeline.push_frame(frame)
 
 
 def measurement_start_s(rec: Recording) -> float:

@@ -120,16 +120,12 @@ def test_apnea_is_raised_on_the_first_frame_past_the_threshold_and_latches(apnea
     assert stream.monitor.active() == []
 
 
-def test_one_outsized_first_breath_does_not_refuse_the_normal_ones_after_it() -> None:
-    """The first breath seen rises 12 mm (an arm still settling as the window starts), the next ones
-    3 mm: with one breath in the last minute the relative floor (half its median) would refuse every
-    later breath and raise a false apnea; it waits for three breaths."""
-    monitor = AlarmMonitor()
-    events = []
-    breaths = [round(b * NS) for b in _breaths(2.0, 90.0, 4.0)]
+def _outsized_first_breath(monitor: AlarmMonitor, breaths: list[int]) -> list[VitalsAlarm]:
+    """Breaths every 4 s rising 3 mm, the first 12 mm (an arm still settling as the window starts),
+    through ``monitor`` for 90 s: a window every 2 s, frames at 20 Hz; its events."""
+    events: list[VitalsAlarm] = []
     for end in range(WINDOW_NS, 90 * NS, HOP_NS):
-        seen = [b for b in breaths if b <= end - NS]
-        estimate, waveform = _window(end, seen, depth_mm=3.0)
+        estimate, waveform = _window(end, [b for b in breaths if b <= end - NS], depth_mm=3.0)
         t = waveform.window_start_ns + np.arange(waveform.breath_mm.size) * (NS / FS)
         outsized = waveform.breath_mm + 9.0 * np.exp(-(((t - breaths[0]) / (0.9 * NS)) ** 2))
         events += monitor.on_window(
@@ -137,20 +133,19 @@ def test_one_outsized_first_breath_does_not_refuse_the_normal_ones_after_it() ->
         )
         for k in range(40):
             events += monitor.on_frame(end + k * NS // 20, k, wall_ns=end + k * NS // 20)
+    return events
+
+
+def test_one_outsized_first_breath_does_not_refuse_the_normal_ones_after_it() -> None:
+    """With one breath in the last minute the relative floor (half its median) would refuse every
+    later breath and raise a false apnea; it waits for three breaths."""
+    breaths = [round(b * NS) for b in _breaths(2.0, 90.0, 4.0)]
+    monitor = AlarmMonitor()
+    events = _outsized_first_breath(monitor, breaths)
     assert [e for e in events if e.kind == AlarmKind.APNEA] == []
     assert len(monitor.new_breaths(None)) >= len([b for b in breaths if b <= 88 * NS]) - 1
     # with the relative floor from the first breath on, the same stream raised an apnea
-    strict = AlarmMonitor(AlarmSettings(breath_floor_breaths=1))
-    late = []
-    for end in range(WINDOW_NS, 90 * NS, HOP_NS):
-        seen = [b for b in breaths if b <= end - NS]
-        estimate, waveform = _window(end, seen, depth_mm=3.0)
-        t = waveform.window_start_ns + np.arange(waveform.breath_mm.size) * (NS / FS)
-        outsized = waveform.breath_mm + 9.0 * np.exp(-(((t - breaths[0]) / (0.9 * NS)) ** 2))
-        late += strict.on_window(
-            estimate, waveform.model_copy(update={"breath_mm": outsized.astype(np.float32)})
-        )
-        late += strict.on_frame(end, 0, wall_ns=end)
+    late = _outsized_first_breath(AlarmMonitor(AlarmSettings(breath_floor_breaths=1)), breaths)
     assert [e for e in late if e.kind == AlarmKind.APNEA and e.event == "raised"]
 
 
