@@ -75,6 +75,13 @@ class _Demo:
     def output(self) -> str:
         return "".join(self.lines)
 
+    def wait_exit(self, timeout_s: float) -> int:
+        """The exit code, once the process has ended and its last output has been read: the reader
+        thread can still hold the final lines when ``wait`` returns."""
+        code = self.proc.wait(timeout=timeout_s)
+        self._reader.join(timeout=timeout_s)
+        return code
+
     def wait_running(self, timeout_s: float = 180.0) -> None:
         """Until the table header is printed: every service alive and the simulated radar started."""
         wait_for(
@@ -125,7 +132,7 @@ def test_a_stopped_demo_leaves_none_of_its_processes(sig: signal.Signals, tmp_pa
         took = time.monotonic() - sent
         if sig != signal.SIGKILL:
             # The demo itself stops them, says so, and exits with 128 + the signal.
-            code = demo.proc.wait(timeout=30)
+            code = demo.wait_exit(30)
             assert code == 128 + sig, demo.output()[-3000:]
             assert (
                 f"demo stopped by {sig.name}: every process it started ({SERVICES}) was stopped"
@@ -203,7 +210,7 @@ def test_other_commands_reach_a_demo_with_no_flags(tmp_path: Path) -> None:
         if demo is not None:
             demo.proc.send_signal(signal.SIGTERM)
             try:
-                demo.proc.wait(timeout=30)
+                demo.wait_exit(30)
             finally:
                 demo.close()
         subprocess.run(["ip", "netns", "del", ns], capture_output=True)
@@ -244,7 +251,7 @@ def test_a_demo_whose_default_port_is_taken_prints_the_command_that_reaches_it(t
         if demo is not None:
             demo.proc.send_signal(signal.SIGTERM)
             try:
-                demo.proc.wait(timeout=30)
+                demo.wait_exit(30)
             finally:
                 demo.close()
         if holder is not None:
