@@ -509,6 +509,12 @@ class VitalsEstimate(Message):
     hr_valid: bool = Field(default=False, description="[-] HR can be trusted")
     br_valid: bool = Field(default=False, description="[-] BR can be trusted")
     motion: bool = Field(default=False, description="[-] body or arm motion corrupted part of the window")
+    motion_end_ns: int | None = Field(
+        default=None,
+        ge=0,
+        description="[ns] when the window's last body or arm motion ended (None: no motion); the stretch "
+        "after it shows the chest again (the apnea alarm reads breaths there)",
+    )
     flags: list[str] = Field(
         default_factory=list,
         description="[-] reasons for invalidity: low_quality, motion, arm_motion, gap, zeros, saturated, stuck_rx",

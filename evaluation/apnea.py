@@ -128,6 +128,7 @@ def _task(args: tuple[Scenario, str, str]) -> dict[str, Any]:
             alarms_s=raised,
             hold_s=[start, end],
             breaths_in_hold=sum(1 for p in counted if last + 1.0 < p <= end),
+            breaths_in_hold_s=[p for p in counted if last + 1.0 < p <= end],
             motion_windows_in_hold=sum(1 for t in moving if start < t <= end),
         )
     return out

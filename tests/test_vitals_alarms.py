@@ -20,7 +20,18 @@ HOP_NS = 2 * NS
 WINDOW_NS = 20 * NS
 
 
-def _window(end_ns, breaths_ns, ripples_ns=(), hr=72.0, br=12.0, valid=True, flags=(), depth_mm=5.0):
+def _window(
+    end_ns,
+    breaths_ns,
+    ripples_ns=(),
+    hr=72.0,
+    br=12.0,
+    valid=True,
+    flags=(),
+    depth_mm=5.0,
+    movement_ns=None,
+    motion_end_known=True,
+):
     start = end_ns - WINDOW_NS
     t = start + np.arange(int(20 * FS)) * (NS / FS)
     wave = np.zeros(t.size)
@@ -30,6 +41,14 @@ def _window(end_ns, breaths_ns, ripples_ns=(), hr=72.0, br=12.0, valid=True, fla
     for p in ripples_ns:
         wave += 0.05 * np.exp(-(((t - p) / (0.9 * NS)) ** 2))
     peaks = sorted(p for p in (*breaths_ns, *ripples_ns) if start <= p < end_ns)
+    motion_end = None
+    if movement_ns is not None and movement_ns[0] < end_ns and movement_ns[1] > start:
+        # a posture change: the chest moves 8 mm and back, and the peak finder reports its top
+        begin, stop = movement_ns
+        wave += 8.0 * np.clip(1.0 - np.abs(t - (begin + stop) / 2) / ((stop - begin) / 2), 0.0, None)
+        peaks = sorted({*peaks, (begin + stop) // 2})
+        flags, valid = (*flags, "motion"), False
+        motion_end = min(stop, end_ns) if motion_end_known else None
     header = Header(stamp_ns=end_ns)
     estimate = VitalsEstimate(
         header=header,
@@ -44,6 +63,8 @@ def _window(end_ns, breaths_ns, ripples_ns=(), hr=72.0, br=12.0, valid=True, fla
         range_bin=10,
         range_m=1.0,
         flags=list(flags),
+        motion="motion" in flags,
+        motion_end_ns=motion_end,
         frames=400,
     )
     waveform = VitalsWaveform(
@@ -172,6 +193,42 @@ def test_a_broken_radar_window_holds_the_apnea_clock() -> None:
     stream = Stream(AlarmMonitor())
     stream.run(60.0, breaths_s=_breaths(1.0, 60.0))
     stream.run(100.0, flags=("zeros",), valid=False)
+    assert stream.of(AlarmKind.APNEA) == []
+
+
+def test_a_movement_late_in_a_breath_hold_does_not_hide_it() -> None:
+    # Breaths every 5 s up to 56 s, then a 30 s hold with a 1 s posture change at 70 s: every window
+    # holding the movement is flagged motion until 92 s, after the hold has ended. The chest shows
+    # no breath once the movement has settled (73 s), watched 6 s more: apnea at 79 s, 23 s after the
+    # last breath (a rule that waited for a window without motion raised none).
+    movement = (70 * NS, 71 * NS)
+    stream = Stream(AlarmMonitor())
+    breaths = [*_breaths(1.0, 57.0), *_breaths(86.0, 121.0)]
+    stream.run(120.0, breaths_s=breaths, movement_ns=movement)
+    (raised,) = stream.of(AlarmKind.APNEA, "raised")
+    assert raised.header.stamp_ns == 80 * NS  # the first window hop after 79 s: evidence comes per window
+    assert [e.event for e in stream.of(AlarmKind.APNEA)][:2] == ["raised", "ended"]
+    # the movement's own excursion was never taken for a breath
+    assert all(abs(b - 70.5 * NS) > 2 * NS for b in stream.monitor.new_breaths(None))
+
+
+def test_breaths_after_a_movement_count_while_it_is_still_in_the_window() -> None:
+    # Steady breathing with a 2 s movement at 60 s (the breath at 61 s lost in it): the breaths from
+    # 66 s on count although every window up to 82 s holds the movement, and no apnea is raised.
+    stream = Stream(AlarmMonitor())
+    breaths = [b for b in _breaths(1.0, 181.0) if not 59.0 <= b <= 63.0]
+    stream.run(75.0, breaths_s=breaths, movement_ns=(60 * NS, 62 * NS))
+    assert 66 * NS in stream.monitor.new_breaths(63 * NS)
+    stream.run(180.0, breaths_s=breaths, movement_ns=(60 * NS, 62 * NS))
+    assert stream.of(AlarmKind.APNEA) == []
+
+
+def test_a_movement_of_unknown_end_holds_the_clock_for_the_whole_window() -> None:
+    # A recording from before motion_end_ns: the motion is taken to last to each window's end, so the
+    # hold above is not raised while the movement is in the window, and nothing is raised early.
+    stream = Stream(AlarmMonitor())
+    breaths = [*_breaths(1.0, 57.0), *_breaths(86.0, 121.0)]
+    stream.run(120.0, breaths_s=breaths, movement_ns=(70 * NS, 71 * NS), motion_end_known=False)
     assert stream.of(AlarmKind.APNEA) == []
 
 

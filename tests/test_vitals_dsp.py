@@ -28,6 +28,7 @@ from activevital.services.vitals.quality import (
     FrameDefect,
     adc_rails,
     body_motion,
+    body_motion_samples,
     frame_defects,
     peak_to_floor_db,
 )
@@ -202,6 +203,17 @@ def test_body_motion_flags_a_burst_and_not_breathing() -> None:
     moved = breathing.copy()
     moved[200:220] += 2.0  # 40 rad in 1 s: a posture change of several millimetres
     assert body_motion(moved, fs)
+
+
+def test_body_motion_samples_mark_the_burst_block_only() -> None:
+    fs = 20.0
+    t = np.arange(400) / fs
+    moved = np.diff(6.0 * np.cos(2 * np.pi * 0.25 * t))
+    moved[205:215] += 4.0  # inside the 1 s block of samples 200-219
+    where = body_motion_samples(moved, fs)
+    assert where.shape == moved.shape
+    assert np.flatnonzero(where).tolist() == list(range(200, 220))
+    assert not body_motion_samples(np.diff(6.0 * np.cos(2 * np.pi * 0.25 * t)), fs).any()
 
 
 def test_peak_to_floor_of_a_line_over_a_flat_floor() -> None:

@@ -208,6 +208,31 @@ def test_arm_motion_marks_the_windows_it_falls_in(recording) -> None:
         assert estimate.hr_valid == (not hit)
 
 
+def test_a_window_says_when_its_arm_motion_ended(recording) -> None:
+    config, frames = recording
+    pipeline = VitalsPipeline()
+    pipeline.set_config(config)
+    for stamp_s, moving in ((30.0, True), (32.0, False)):
+        pipeline.push_controller_status(
+            ControllerStatus(
+                header=Header(stamp_ns=round(stamp_s * 1e9)),
+                state=ControllerState.ALIGN if moving else ControllerState.HOLD,
+                paradigm="active",
+                arm_moving=moving,
+            )
+        )
+    out = run(pipeline, frames)
+    hits = [e for e, _ in out if "arm_motion" in e.flags]
+    assert hits
+    for estimate, _ in out:
+        if estimate not in hits:
+            assert estimate.motion_end_ns is None
+        elif estimate.header.stamp_ns - 0.5e9 >= 32e9:
+            assert estimate.motion_end_ns == 32_000_000_000  # the status that said it stopped
+        else:  # still moving at the window's last frame
+            assert estimate.motion_end_ns == estimate.window_end_ns
+
+
 def test_time_jump_resets_and_is_flagged(recording) -> None:
     config, frames = recording
     pipeline = VitalsPipeline()

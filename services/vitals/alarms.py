@@ -81,6 +81,20 @@ class AlarmSettings(BaseModel):
         description="[-] a rise after the last confirmed peak restarts the apnea clock when it reaches this "
         "fraction of the median breath excursion (a breath held at the top of an inhalation)",
     )
+    motion_settle_s: float = Field(
+        default=3.0,
+        ge=0.0,
+        le=30.0,
+        description="[s] after a body or arm motion ends (VitalsEstimate.motion_end_ns) the chest is taken to "
+        "show breathing again: a motion window's breaths after this count, and its clock runs",
+    )
+    apnea_seen_after_motion_s: float = Field(
+        default=6.0,
+        ge=0.0,
+        le=60.0,
+        description="[s] after a motion has settled, the chest must be watched this long before apnea can be "
+        "raised (a breath during the motion was not seen)",
+    )
     breath_merge_s: float = Field(
         default=1.0, gt=0, description="[s] peaks closer than this to a known breath are that breath"
     )
@@ -167,6 +181,7 @@ class AlarmMonitor:
         self._excursions: deque[tuple[int, float]] = deque()
         self._apnea_from_ns: int | None = None  # when the apnea clock started (last breath or first window)
         self._apnea_paused = False
+        self._watched_from_ns: int | None = None  # a motion settled: apnea can be raised from here on
         self._last_valid_ns: int | None = None
         self._out_since: dict[AlarmKind, int | None] = dict.fromkeys(
             (AlarmKind.HR_HIGH, AlarmKind.HR_LOW, AlarmKind.BR_HIGH, AlarmKind.BR_LOW)
@@ -260,18 +275,25 @@ class AlarmMonitor:
             self._first_frame_ns = estimate.window_start_ns
         events: list[VitalsAlarm] = []
         # -- breaths and the apnea clock
-        # body or arm motion moves the chest bin by millimetres too: its peaks are not breaths, and a
-        # window with it neither shows nor rules out one
-        defective = (
-            bool(_DEFECT_FLAGS.intersection(estimate.flags)) or estimate.motion or estimate.frames == 0
-        )
+        # Broken radar data neither shows nor rules out a breath. Body or arm motion moves the chest bin
+        # by millimetres too: its peaks are not breaths, but the stretch after the motion has settled
+        # shows the chest again, and its breaths count (a motion early in a window flags every window
+        # that holds it, for a whole window length).
+        defective = bool(_DEFECT_FLAGS.intersection(estimate.flags)) or estimate.frames == 0
+        settled_ns: int | None = None
+        if estimate.motion:
+            motion_end = estimate.motion_end_ns if estimate.motion_end_ns is not None else end
+            settled_ns = motion_end + round(s.motion_settle_s * _NS)
+            watched = settled_ns + round(s.apnea_seen_after_motion_s * _NS)
+            if self._watched_from_ns is None or watched > self._watched_from_ns:
+                self._watched_from_ns = watched
         self._apnea_paused = defective
-        if not defective:
+        if not defective and (settled_ns is None or settled_ns < estimate.window_end_ns):
             if self._apnea_from_ns is None:
-                self._apnea_from_ns = estimate.window_start_ns
-            for peak, excursion in self._breaths_of(estimate, waveform):
+                self._apnea_from_ns = estimate.window_start_ns if settled_ns is None else settled_ns
+            for peak, excursion in self._breaths_of(estimate, waveform, settled_ns):
                 self._add_breath(peak, excursion)
-            inhaled = self._inhalation_after_last_peak(estimate, waveform)
+            inhaled = self._inhalation_after_last_peak(estimate, waveform, settled_ns)
             if inhaled is not None and (self._apnea_from_ns is None or inhaled > self._apnea_from_ns):
                 self._apnea_from_ns = inhaled
         # -- validity and ranges
@@ -330,8 +352,10 @@ class AlarmMonitor:
         if now is None:
             return []
         events: list[VitalsAlarm] = []
-        # apnea: no breath since the clock started; a window of broken radar data holds the clock
-        if self._apnea_from_ns is not None and not self._apnea_paused:
+        # apnea: no breath since the clock started; a window of broken radar data holds the clock, and
+        # so does a motion until the chest has been watched for a while after it
+        watching = self._watched_from_ns is None or now >= self._watched_from_ns
+        if self._apnea_from_ns is not None and not self._apnea_paused and watching:
             quiet = now - self._apnea_from_ns
             holds = quiet >= round(s.apnea_s * _NS)
             evidence = {"seconds_without_breath_s": quiet / _NS, "threshold_s": s.apnea_s}
@@ -430,25 +454,33 @@ class AlarmMonitor:
     # ------------------------------------------------------------------------------------ breaths
 
     def _breaths_of(
-        self, estimate: VitalsEstimate, waveform: VitalsWaveform | None
+        self, estimate: VitalsEstimate, waveform: VitalsWaveform | None, after_ns: int | None = None
     ) -> list[tuple[int, float]]:
-        """(peak stamp, inhalation depth [mm]) of the window's breath peaks; without a waveform the
-        depth is unknown (inf) and every peak counts."""
+        """(peak stamp, inhalation depth [mm]) of the window's breath peaks (those after ``after_ns``, and
+        each depth measured after it, when given: a motion settled then); without a waveform the depth
+        is unknown (inf) and every peak counts."""
         peaks = estimate.breath_peak_times_ns
+        if after_ns is not None:
+            peaks = [p for p in peaks if p > after_ns]
         if waveform is None or waveform.breath_mm.size < 3:
             return [(p, float("inf")) for p in peaks]
         wave = waveform.breath_mm.astype(np.float64)
-        fs = waveform.sample_rate_hz
-        indices = [
-            min(max(round((p - waveform.window_start_ns) * fs / _NS), 0), wave.size - 1) for p in peaks
-        ]
+        first = 0 if after_ns is None else self._index(waveform, after_ns, wave.size)
+        indices = [self._index(waveform, p, wave.size) for p in peaks]
         out = []
         for k, i in enumerate(indices):
             # the inhalation's depth: the rise from the lowest point since the previous peak (a
             # partial breath that ends in a hold rises only part of the way)
-            lo = indices[k - 1] if k > 0 else 0
+            lo = indices[k - 1] if k > 0 else min(first, i)
             out.append((peaks[k], float(wave[i] - wave[lo : i + 1].min())))
         return out
+
+    @staticmethod
+    def _index(waveform: VitalsWaveform, stamp_ns: int, size: int) -> int:
+        """The waveform sample nearest ``stamp_ns``, inside ``[0, size)``."""
+        return min(
+            max(round((stamp_ns - waveform.window_start_ns) * waveform.sample_rate_hz / _NS), 0), size - 1
+        )
 
     def _breath_floor_mm(self, at_ns: int, fraction: float | None = None) -> float:
         s = self.settings
@@ -460,7 +492,7 @@ class AlarmMonitor:
         return floor
 
     def _inhalation_after_last_peak(
-        self, estimate: VitalsEstimate, waveform: VitalsWaveform | None
+        self, estimate: VitalsEstimate, waveform: VitalsWaveform | None, after_ns: int | None = None
     ) -> int | None:
         """[ns] the top of a breath-sized rise after the window's last peak, if there is one.
 
@@ -475,6 +507,8 @@ class AlarmMonitor:
         start = 0
         if estimate.breath_peak_times_ns:
             start = round((estimate.breath_peak_times_ns[-1] - waveform.window_start_ns) * fs / _NS) + 1
+        if after_ns is not None:  # only the chest after a motion settled (``_breaths_of``)
+            start = max(start, self._index(waveform, after_ns, wave.size))
         tail = wave[max(start, 0) :]
         if tail.size < 3:
             return None

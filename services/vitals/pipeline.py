@@ -43,7 +43,7 @@ from .quality import (
     HR_MAX_JUMP_BPM,
     FrameDefect,
     adc_rails,
-    body_motion,
+    body_motion_samples,
     frame_defects,
     hr_quality_threshold,
 )
@@ -694,6 +694,23 @@ class VitalsPipeline:
         hi = bisect.bisect_right(self._statuses, (end_ns - self._guard_ns, True))
         return any(moving for _, moving in self._statuses[lo:hi])
 
+    def _motion_end(
+        self, stamps: np.ndarray, moving: np.ndarray, arm: bool, begin_ns: int, end_ns: int
+    ) -> int | None:
+        """[ns] when the window's last body or arm motion ended: the stamp after the last phase step
+        of a body-motion burst (``moving``, one per step between frames), and the first status after the
+        arm's last ``arm_moving`` one (the window's last frame while it still moves); None: no motion."""
+        ends: list[int] = []
+        if moving.any():
+            ends.append(int(stamps[int(np.flatnonzero(moving)[-1]) + 1]))
+        if arm:
+            lo = bisect.bisect_left(self._statuses, (begin_ns, False))
+            hi = bisect.bisect_right(self._statuses, (end_ns - self._guard_ns, True))
+            last = next(i for i in reversed(range(lo, hi)) if self._statuses[i][1])
+            after = self._statuses[last + 1][0] if last + 1 < len(self._statuses) else int(stamps[-1])
+            ends.append(min(int(after), int(stamps[-1])))
+        return max(ends) if ends else None
+
     def _on_arm(self, begin_ns: int, end_ns: int) -> bool:
         """True when the radar is on an arm: an arm state came within the window or the one before it
         (up to the context guard, as every context). A fixed mount publishes none."""
@@ -789,10 +806,14 @@ class VitalsPipeline:
         if mount is not None:
             extra["mount_toward_m"] = mount
         phase = np.unwrap(np.angle(chest))
-        body = bool(np.abs(chest).max() > 0) and body_motion(
-            np.diff(phase), fs, burst_ratio=s.motion_burst_ratio
+        moving = (
+            body_motion_samples(np.diff(phase), fs, burst_ratio=s.motion_burst_ratio)
+            if np.abs(chest).max() > 0
+            else np.zeros(max(count - 1, 0), dtype=bool)
         )
+        body = bool(moving.any())
         arm = self._arm_moving(begin_ns, end_ns)
+        motion_end = self._motion_end(stamps, moving, arm, begin_ns, end_ns)
         if body:
             flags.append("motion")
         if arm:
@@ -874,6 +895,7 @@ class VitalsPipeline:
             hr_valid=hr_valid,
             br_valid=br_valid,
             motion=body or arm or "motion" in flags,
+            motion_end_ns=(motion_end if body or arm else (int(stamps[-1]) if "motion" in flags else None)),
             flags=flags,
             frames=count,
         )

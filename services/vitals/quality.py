@@ -204,20 +204,41 @@ def body_motion(
     bool
         True when the window holds body movement.
     """
+    return bool(
+        body_motion_samples(
+            phase_difference, fs, block_s=block_s, burst_ratio=burst_ratio, max_step_rad=max_step_rad
+        ).any()
+    )
+
+
+def body_motion_samples(
+    phase_difference: np.ndarray,
+    fs: float,
+    *,
+    block_s: float = 1.0,
+    burst_ratio: float = 4.0,
+    max_step_rad: float = 0.8 * np.pi,
+) -> np.ndarray:
+    """Where :func:`body_motion` finds movement: (M,) bool, True on the samples of each burst block
+    and of each run of steps near pi (the same parameters). A trailing partial block is never a burst."""
     if not fs > 0:
         raise ValueError(f"fs must be positive, got {fs}")
+    moving = np.zeros(phase_difference.size, dtype=bool)
     block = max(2, round(block_s * fs))
     count = phase_difference.size // block
     if count < 3:
-        return False
+        return moving
     blocks = phase_difference[: count * block].reshape(count, block)
     rms = np.sqrt(np.mean(blocks * blocks, axis=1))
     median = float(np.median(rms))
-    if median > 0 and float(rms.max()) > burst_ratio * median:
-        return True
+    if median > 0:
+        moving[: count * block] = np.repeat(rms > burst_ratio * median, block)
     # a run of steps near pi: faster than unwrapping can follow (isolated slips are Hampel's job)
     fast = np.abs(phase_difference) > max_step_rad
-    return bool((fast[1:] & fast[:-1]).any())
+    run = fast[1:] & fast[:-1]
+    moving[1:] |= run
+    moving[:-1] |= run
+    return moving
 
 
 def peak_to_floor_db(
