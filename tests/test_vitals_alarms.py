@@ -223,6 +223,18 @@ def test_breaths_after_a_movement_count_while_it_is_still_in_the_window() -> Non
     assert stream.of(AlarmKind.APNEA) == []
 
 
+def test_a_breath_after_a_movement_ends_an_apnea_at_once() -> None:
+    # Apnea raised at 76 s; the subject moves at 90-91 s and breathes again from 95 s: the first
+    # breath ends the alarm as soon as a window shows it (96 s), not once the chest has been watched
+    # after the movement (100 s), which only holds back a raise.
+    stream = Stream(AlarmMonitor())
+    breaths = [*_breaths(1.0, 57.0), *_breaths(95.0, 141.0)]
+    stream.run(140.0, breaths_s=breaths, movement_ns=(90 * NS, 91 * NS))
+    raised, ended = stream.of(AlarmKind.APNEA, "raised"), stream.of(AlarmKind.APNEA, "ended")
+    assert [e.header.stamp_ns for e in raised] == [76 * NS]
+    assert [e.header.stamp_ns for e in ended] == [96 * NS]
+
+
 def test_a_movement_of_unknown_end_holds_the_clock_for_the_whole_window() -> None:
     # A recording from before motion_end_ns: the motion is taken to last to each window's end, so the
     # hold above is not raised while the movement is in the window, and nothing is raised early.

@@ -353,11 +353,12 @@ class AlarmMonitor:
             return []
         events: list[VitalsAlarm] = []
         # apnea: no breath since the clock started; a window of broken radar data holds the clock, and
-        # so does a motion until the chest has been watched for a while after it
+        # a motion holds the raise (not the end: a breath seen ends it) until the chest has been
+        # watched for a while after it
         watching = self._watched_from_ns is None or now >= self._watched_from_ns
-        if self._apnea_from_ns is not None and not self._apnea_paused and watching:
-            quiet = now - self._apnea_from_ns
-            holds = quiet >= round(s.apnea_s * _NS)
+        quiet = 0 if self._apnea_from_ns is None else now - self._apnea_from_ns
+        holds = quiet >= round(s.apnea_s * _NS)
+        if self._apnea_from_ns is not None and not self._apnea_paused and (watching or not holds):
             evidence = {"seconds_without_breath_s": quiet / _NS, "threshold_s": s.apnea_s}
             if self.breaths:
                 evidence["last_breath_ns"] = float(self.breaths[-1])
