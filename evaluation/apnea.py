@@ -120,6 +120,7 @@ def _task(args: tuple[Scenario, str, str]) -> dict[str, Any]:
         last = float(before[-1]) if before.size else start
         threshold = last + _APNEA_S
         mine = [t for t in raised if start <= t <= end + LATE_S]
+        held = [p for p in counted if last + 1.0 < p <= end]
         out.update(
             threshold_s=threshold,
             detected=bool(mine),
@@ -127,8 +128,8 @@ def _task(args: tuple[Scenario, str, str]) -> dict[str, Any]:
             early_alarms=sum(1 for t in raised if t < start),
             alarms_s=raised,
             hold_s=[start, end],
-            breaths_in_hold=sum(1 for p in counted if last + 1.0 < p <= end),
-            breaths_in_hold_s=[p for p in counted if last + 1.0 < p <= end],
+            breaths_in_hold=len(held),
+            breaths_in_hold_s=held,
             motion_windows_in_hold=sum(1 for t in moving if start < t <= end),
         )
     return out

@@ -27,7 +27,6 @@ from activevital.services.vitals.dsp.spectrum import (
 from activevital.services.vitals.quality import (
     FrameDefect,
     adc_rails,
-    body_motion,
     body_motion_samples,
     frame_defects,
     peak_to_floor_db,
@@ -199,10 +198,10 @@ def test_body_motion_flags_a_burst_and_not_breathing() -> None:
     fs = 20.0
     t = np.arange(400) / fs
     breathing = np.diff(6.0 * np.cos(2 * np.pi * 0.25 * t))
-    assert not body_motion(breathing, fs)
+    assert not body_motion_samples(breathing, fs).any()
     moved = breathing.copy()
     moved[200:220] += 2.0  # 40 rad in 1 s: a posture change of several millimetres
-    assert body_motion(moved, fs)
+    assert body_motion_samples(moved, fs).any()
 
 
 def test_body_motion_samples_mark_the_burst_block_only() -> None:

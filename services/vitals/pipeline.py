@@ -689,25 +689,22 @@ class VitalsPipeline:
             return None
         return depth
 
-    def _arm_moving(self, begin_ns: int, end_ns: int) -> bool:
+    def _last_arm_move(self, begin_ns: int, end_ns: int) -> int | None:
+        """Index in ``_statuses`` of the window's last ``arm_moving`` status; None: the arm kept still."""
         lo = bisect.bisect_left(self._statuses, (begin_ns, False))
         hi = bisect.bisect_right(self._statuses, (end_ns - self._guard_ns, True))
-        return any(moving for _, moving in self._statuses[lo:hi])
+        return next((i for i in reversed(range(lo, hi)) if self._statuses[i][1]), None)
 
-    def _motion_end(
-        self, stamps: np.ndarray, moving: np.ndarray, arm: bool, begin_ns: int, end_ns: int
-    ) -> int | None:
+    def _motion_end(self, stamps: np.ndarray, moving: np.ndarray, last_move: int | None) -> int | None:
         """[ns] when the window's last body or arm motion ended: the stamp after the last phase step
         of a body-motion burst (``moving``, one per step between frames), and the first status after the
-        arm's last ``arm_moving`` one (the window's last frame while it still moves); None: no motion."""
+        arm's last ``arm_moving`` one (``last_move``; the window's last frame while it still moves);
+        None: no motion."""
         ends: list[int] = []
         if moving.any():
             ends.append(int(stamps[int(np.flatnonzero(moving)[-1]) + 1]))
-        if arm:
-            lo = bisect.bisect_left(self._statuses, (begin_ns, False))
-            hi = bisect.bisect_right(self._statuses, (end_ns - self._guard_ns, True))
-            last = next(i for i in reversed(range(lo, hi)) if self._statuses[i][1])
-            after = self._statuses[last + 1][0] if last + 1 < len(self._statuses) else int(stamps[-1])
+        if last_move is not None:
+            after = self._statuses[last_move + 1][0] if last_move + 1 < len(self._statuses) else stamps[-1]
             ends.append(min(int(after), int(stamps[-1])))
         return max(ends) if ends else None
 
@@ -812,8 +809,9 @@ class VitalsPipeline:
             else np.zeros(max(count - 1, 0), dtype=bool)
         )
         body = bool(moving.any())
-        arm = self._arm_moving(begin_ns, end_ns)
-        motion_end = self._motion_end(stamps, moving, arm, begin_ns, end_ns)
+        last_move = self._last_arm_move(begin_ns, end_ns)
+        arm = last_move is not None
+        motion_end = self._motion_end(stamps, moving, last_move)
         if body:
             flags.append("motion")
         if arm:

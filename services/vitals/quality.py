@@ -17,7 +17,7 @@ __all__ = [
     "FrameDefect",
     "adc_rails",
     "band_energy_ratio_db",
-    "body_motion",
+    "body_motion_samples",
     "frame_defects",
     "hr_quality_threshold",
     "hr_rate_band",
@@ -177,19 +177,19 @@ def frame_defects(
     return defects
 
 
-def body_motion(
+def body_motion_samples(
     phase_difference: np.ndarray,
     fs: float,
     *,
     block_s: float = 1.0,
     burst_ratio: float = 4.0,
     max_step_rad: float = 0.8 * np.pi,
-) -> bool:
-    """Body movement from the radar itself: a burst of phase-derivative energy [A].
+) -> np.ndarray:
+    """Body movement from the radar itself, and where it is: a burst of phase-derivative energy [A].
 
     The RMS of the phase difference is taken in blocks of ``block_s``; breathing alone keeps every
     block within a small factor of the median block (its velocity is smooth), while a posture change or
-    a gesture makes one block ``burst_ratio`` times larger. A single step above ``max_step_rad`` means
+    a gesture makes one block ``burst_ratio`` times larger. A run of steps above ``max_step_rad`` means
     the chest moved faster than unwrapping can follow (lambda/4 per frame) and also counts.
 
     Parameters
@@ -201,26 +201,10 @@ def body_motion(
 
     Returns
     -------
-    bool
-        True when the window holds body movement.
+    numpy.ndarray
+        (M,) bool: True on the samples of each burst block and of each run of fast steps (the window
+        holds body movement when any is True). A trailing partial block is never a burst.
     """
-    return bool(
-        body_motion_samples(
-            phase_difference, fs, block_s=block_s, burst_ratio=burst_ratio, max_step_rad=max_step_rad
-        ).any()
-    )
-
-
-def body_motion_samples(
-    phase_difference: np.ndarray,
-    fs: float,
-    *,
-    block_s: float = 1.0,
-    burst_ratio: float = 4.0,
-    max_step_rad: float = 0.8 * np.pi,
-) -> np.ndarray:
-    """Where :func:`body_motion` finds movement: (M,) bool, True on the samples of each burst block
-    and of each run of steps near pi (the same parameters). A trailing partial block is never a burst."""
     if not fs > 0:
         raise ValueError(f"fs must be positive, got {fs}")
     moving = np.zeros(phase_difference.size, dtype=bool)
