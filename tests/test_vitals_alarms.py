@@ -31,7 +31,16 @@ def _window(
     depth_mm=5.0,
     movement_ns=None,
     motion_end_known=True,
+    flagged_until_ns=None,
+    drift=None,
+    edge_rise_mm=0.0,
+    held_top_ns=None,
 ):
+    """One window's estimate and waveform. ``flagged_until_ns``: windows ending later hold the movement
+    but are not flagged (the detector judges each window afresh). ``drift``: (from [s], to [s], mm),
+    the still chest rising slowly and staying there. ``edge_rise_mm``: what the band-pass's edge makes
+    of a still chest, a rise over each window's last 0.8 s. ``held_top_ns``: a breath held at the top
+    of its inhalation from then on (5 mm, risen over 1.5 s; never a peak, the chest does not fall)."""
     start = end_ns - WINDOW_NS
     t = start + np.arange(int(20 * FS)) * (NS / FS)
     wave = np.zeros(t.size)
@@ -40,6 +49,12 @@ def _window(
         wave += depth_mm * np.exp(-(((t - p) / (0.9 * NS)) ** 2))
     for p in ripples_ns:
         wave += 0.05 * np.exp(-(((t - p) / (0.9 * NS)) ** 2))
+    if drift is not None:
+        begin, stop, mm = drift
+        wave += mm * np.clip((t - begin * NS) / ((stop - begin) * NS), 0.0, 1.0)
+    wave += edge_rise_mm * np.clip((t - (end_ns - 0.8 * NS)) / (0.8 * NS), 0.0, 1.0)
+    if held_top_ns is not None:
+        wave += depth_mm * np.clip((t - (held_top_ns - 1.5 * NS)) / (1.5 * NS), 0.0, 1.0)
     peaks = sorted(p for p in (*breaths_ns, *ripples_ns) if start <= p < end_ns)
     motion_end = None
     if movement_ns is not None and movement_ns[0] < end_ns and movement_ns[1] > start:
@@ -47,8 +62,9 @@ def _window(
         begin, stop = movement_ns
         wave += 8.0 * np.clip(1.0 - np.abs(t - (begin + stop) / 2) / ((stop - begin) / 2), 0.0, None)
         peaks = sorted({*peaks, (begin + stop) // 2})
-        flags, valid = (*flags, "motion"), False
-        motion_end = min(stop, end_ns) if motion_end_known else None
+        if flagged_until_ns is None or end_ns <= flagged_until_ns:
+            flags, valid = (*flags, "motion"), False
+            motion_end = min(stop, end_ns) if motion_end_known else None
     header = Header(stamp_ns=end_ns)
     estimate = VitalsEstimate(
         header=header,
@@ -242,6 +258,49 @@ def test_a_movement_of_unknown_end_holds_the_clock_for_the_whole_window() -> Non
     breaths = [*_breaths(1.0, 57.0), *_breaths(86.0, 121.0)]
     stream.run(120.0, breaths_s=breaths, movement_ns=(70 * NS, 71 * NS), motion_end_known=False)
     assert stream.of(AlarmKind.APNEA) == []
+
+
+def test_a_movement_is_remembered_in_the_windows_that_no_longer_flag_it() -> None:
+    # The hold with a posture change at 70 s above, but the detector flags only the windows ending up
+    # to 76 s; the later ones still hold the movement's top (70.5 s, 8 mm) among their peaks. It is
+    # not a breath: apnea at 80 s as before (a core that judged each window alone took it for one,
+    # restarted the clock at 70.5 s and raised nothing before the breaths came back at 86 s).
+    stream = Stream(AlarmMonitor())
+    breaths = [*_breaths(1.0, 57.0), *_breaths(86.0, 121.0)]
+    stream.run(120.0, breaths_s=breaths, movement_ns=(70 * NS, 71 * NS), flagged_until_ns=76 * NS)
+    assert [e.header.stamp_ns for e in stream.of(AlarmKind.APNEA, "raised")] == [80 * NS]
+    assert all(abs(b - 70.5 * NS) > 2 * NS for b in stream.monitor.new_breaths(None))
+
+
+def test_a_slow_drift_of_the_still_chest_is_not_an_inhalation() -> None:
+    # After the last breath (56 s) the still chest drifts up 4 mm over 12 s (sway, the band-pass
+    # settling) and stays: more than the inhalation fraction of a 5 mm breath, but not within an
+    # inhalation's length. Apnea at 76 s (a rise measured from the lowest point since the last peak,
+    # however slow, restarted the clock at the drift's top and raised it 12 s late, at 88 s).
+    stream = Stream(AlarmMonitor())
+    stream.run(100.0, breaths_s=_breaths(1.0, 57.0), drift=(60.0, 72.0, 4.0))
+    (raised,) = stream.of(AlarmKind.APNEA, "raised")
+    assert raised.started_ns == 56 * NS and raised.header.stamp_ns <= 76 * NS + NS // 20
+
+
+def test_a_rise_at_the_window_edge_waits_for_a_later_window() -> None:
+    # Each window of a still chest ends in a 4 mm rise over its last 0.8 s (the band-pass's edge):
+    # no later window shows it, and it never restarts the clock. Apnea at 76 s (taken at the edge it
+    # restarted the clock every window and no apnea was ever raised).
+    stream = Stream(AlarmMonitor())
+    stream.run(100.0, breaths_s=_breaths(1.0, 57.0), edge_rise_mm=4.0)
+    (raised,) = stream.of(AlarmKind.APNEA, "raised")
+    assert raised.started_ns == 56 * NS
+
+
+def test_a_breath_held_at_the_top_of_its_inhalation_starts_the_clock_there() -> None:
+    # The last breath is never a peak (the chest rises to 61 s and stays up): the clock starts at its
+    # top, 5 s after the last peak, once a window has watched the top for more than the edge's 1 s.
+    stream = Stream(AlarmMonitor())
+    stream.run(100.0, breaths_s=_breaths(1.0, 57.0), held_top_ns=61 * NS)
+    (raised,) = stream.of(AlarmKind.APNEA, "raised")
+    assert abs(raised.started_ns - 61 * NS) <= NS // 10
+    assert 0 <= raised.header.stamp_ns - 81 * NS <= NS // 20
 
 
 def test_hr_out_of_range_for_the_set_time() -> None:

@@ -95,6 +95,21 @@ class AlarmSettings(BaseModel):
         description="[s] after a motion has settled, the chest must be watched this long before apnea can be "
         "raised (a breath during the motion was not seen)",
     )
+    max_inhalation_s: float = Field(
+        default=5.0,
+        gt=0.0,
+        le=30.0,
+        description="[s] a breath's depth is the rise within this long before its peak: an inhalation "
+        "takes at most about half of a breath at 6 /min (the br_low default), while a slow drift of a "
+        "still chest (sway, the band-pass settling after the last breath) rises over longer",
+    )
+    inhalation_edge_s: float = Field(
+        default=1.0,
+        ge=0.0,
+        le=10.0,
+        description="[s] a rise whose top lies in a window's last this-many seconds waits for a later window "
+        "(inhalation_min_fraction): at the window's edge the breathing band-pass makes a still chest seem to rise",
+    )
     breath_merge_s: float = Field(
         default=1.0, gt=0, description="[s] peaks closer than this to a known breath are that breath"
     )
@@ -182,6 +197,9 @@ class AlarmMonitor:
         self._apnea_from_ns: int | None = None  # when the apnea clock started (last breath or first window)
         self._apnea_paused = False
         self._watched_from_ns: int | None = None  # a motion settled: apnea can be raised from here on
+        # (first sample, settled) of recent motion windows: a later window that still holds the motion
+        # but is not flagged (the detector judges each window afresh) must not count its peaks either
+        self._motion_spans: deque[tuple[int, int]] = deque()
         self._last_valid_ns: int | None = None
         self._out_since: dict[AlarmKind, int | None] = dict.fromkeys(
             (AlarmKind.HR_HIGH, AlarmKind.HR_LOW, AlarmKind.BR_HIGH, AlarmKind.BR_LOW)
@@ -278,7 +296,8 @@ class AlarmMonitor:
         # Broken radar data neither shows nor rules out a breath. Body or arm motion moves the chest bin
         # by millimetres too: its peaks are not breaths, but the stretch after the motion has settled
         # shows the chest again, and its breaths count (a motion early in a window flags every window
-        # that holds it, for a whole window length).
+        # that holds it, for a whole window length, or some of them: a later window that no longer
+        # flags it still counts nothing before it settled).
         defective = bool(_DEFECT_FLAGS.intersection(estimate.flags)) or estimate.frames == 0
         settled_ns: int | None = None
         if estimate.motion:
@@ -287,6 +306,16 @@ class AlarmMonitor:
             watched = settled_ns + round(s.apnea_seen_after_motion_s * _NS)
             if self._watched_from_ns is None or watched > self._watched_from_ns:
                 self._watched_from_ns = watched
+            self._motion_spans.append((estimate.window_start_ns, settled_ns))
+        while self._motion_spans and self._motion_spans[0][1] < estimate.window_start_ns:
+            self._motion_spans.popleft()
+        remembered = [
+            settled
+            for first, settled in self._motion_spans
+            if first < estimate.window_end_ns and settled > estimate.window_start_ns
+        ]
+        if remembered:
+            settled_ns = max(remembered)
         self._apnea_paused = defective
         if not defective and (settled_ns is None or settled_ns < estimate.window_end_ns):
             if self._apnea_from_ns is None:
@@ -468,11 +497,12 @@ class AlarmMonitor:
         wave = waveform.breath_mm.astype(np.float64)
         first = 0 if after_ns is None else self._index(waveform, after_ns, wave.size)
         indices = [self._index(waveform, p, wave.size) for p in peaks]
+        longest = max(1, round(self.settings.max_inhalation_s * waveform.sample_rate_hz))
         out = []
         for k, i in enumerate(indices):
-            # the inhalation's depth: the rise from the lowest point since the previous peak (a
-            # partial breath that ends in a hold rises only part of the way)
-            lo = indices[k - 1] if k > 0 else min(first, i)
+            # the inhalation's depth: the rise from the lowest point since the previous peak, within
+            # an inhalation's length (a partial breath that ends in a hold rises only part of the way)
+            lo = max(indices[k - 1] if k > 0 else min(first, i), i - longest)
             out.append((peaks[k], float(wave[i] - wave[lo : i + 1].min())))
         return out
 
@@ -513,10 +543,17 @@ class AlarmMonitor:
         tail = wave[max(start, 0) :]
         if tail.size < 3:
             return None
-        # the deepest point before the highest one: the rise of an inhalation
-        running_min = np.minimum.accumulate(tail)
-        rise = tail - running_min
-        top = int(np.argmax(rise))
+        # the deepest point before the highest one, within an inhalation's length: the rise of an
+        # inhalation
+        longest = max(1, round(self.settings.max_inhalation_s * fs))
+        padded = np.concatenate((np.full(longest, np.inf), tail))
+        rise = tail - np.lib.stride_tricks.sliding_window_view(padded, longest + 1).min(axis=1)
+        # a top in the window's last stretch is judged by a later window: there the band-pass filter's
+        # edge makes a still chest seem to climb, while a held inhalation stays where it is
+        judged = tail.size - round(self.settings.inhalation_edge_s * fs)
+        if judged < 1:
+            return None
+        top = int(np.argmax(rise[:judged]))
         if rise[top] < self._breath_floor_mm(estimate.header.stamp_ns, self.settings.inhalation_min_fraction):
             return None
         return waveform.window_start_ns + round((max(start, 0) + top) * _NS / fs)
