@@ -1,4 +1,4 @@
-"""``activevital bench breath-harmonics``: breathing harmonics of a real person beside the simulator's.
+"""``activevital bench breath-harmonics``: breathing harmonics of two real recordings beside the simulator's.
 
 The simulator diagnosis (``bench sim-ablation``, docs/results.md) found that the spectral heart-rate
 chains live or die by how much of the breathing's energy falls into the heart band (its 4th-9th
@@ -6,6 +6,9 @@ harmonics at rest). This benchmark measures that quantity the same way on
 
 - the real Infineon BGT60TR13C recording in ``../shared/data/bgt60tr13c-breathing`` (a person breathing at
   about 14.5 /min, 0.3 m from the radar, 19.8 s, no reference sensor), each receiver, and
+- a second real recording, the slow-time I/Q file ``../shared/data/slowtime-iq/br1.csv`` (a TI mmWave
+  radar's chest-bin signal, 50 Hz, 100 s; its README names neither the target nor the sensor), cut
+  into five stretches of 19.8 s, and
 - seeded simulated subjects (static paradigm, the same 19.8 s), receiver 0,
 
 from the chest bin's slow-time phase: range profile (chirp mean, Hann, FFT), the bin with the most
@@ -13,9 +16,12 @@ breathing-band motion beyond 0.15 m, circle-fit centre removal, unwrapping, disp
 quadratic detrend (sway and drift), Hann-windowed spectrum; each harmonic ``k f_0`` (the largest line within 0.03 Hz of it) in dB
 relative to the fundamental.
 
-What it can show: whether the simulated breaths are richer or poorer in harmonics than one real person's.
-What it cannot: a population's range (one subject, one 20 s recording, 0.3 m instead of 1 m, and at 0.3 m
-the chest spans several range bins, which itself adds harmonics).
+What it can show: whether the simulated breaths are richer or poorer in harmonics than two real
+recordings'. What it cannot: a population's range (two subjects, one of them not identified; 0.3 m
+instead of 1 m for the Infineon one, where the chest spans several range bins, which itself adds
+harmonics). Near ``k f_0`` the line may be the heartbeat's rather than the breath's; the simulated
+subjects have a heart too, so the comparison holds the same mixture on both sides, but neither side is
+the breath alone.
 """
 
 from __future__ import annotations
@@ -35,6 +41,13 @@ from activevital.services.vitals.dsp.range import range_profile
 
 REAL_RECORDING = Path(__file__).resolve().parents[2] / "shared" / "data" / "bgt60tr13c-breathing"
 """``../shared/data/bgt60tr13c-breathing`` beside the checkout."""
+
+SLOWTIME_RECORDING = REAL_RECORDING.parent / "slowtime-iq" / "br1.csv"
+"""``../shared/data/slowtime-iq/br1.csv`` beside the checkout."""
+SLOWTIME_FS_HZ = 50.0
+"""[Hz] br1.csv's sample rate: 5000 rows over 100 s (its README; the time column jitters)."""
+SEGMENT_S = 19.8
+"""[s] each stretch measured: the Infineon recording's length, and the simulated subjects'."""
 
 HARMONICS = (2, 3, 4, 5, 6, 7)
 DEFAULT_SUBJECTS = 12
@@ -62,6 +75,10 @@ def chest_displacement_mm(config: RadarConfig, frames: list[RadarFrame], rx: int
     signal = profiles[:, int(np.argmax(power))]
     phase = unwrapped_phase(signal, center=circle_fit_center(signal))
     displacement = -phase * config.wavelength_m / (4.0 * np.pi) * 1e3
+    return _detrended(displacement)
+
+
+def _detrended(displacement: np.ndarray) -> np.ndarray:
     t = np.arange(displacement.size)
     # postural sway and drift (below 0.05 Hz) removed with a quadratic trend
     return displacement - np.polyval(np.polyfit(t, displacement, 2), t)
@@ -104,6 +121,36 @@ def real_levels(folder: Path = REAL_RECORDING) -> list[dict[str, Any]]:
     ]
 
 
+def slowtime_levels(path: Path = SLOWTIME_RECORDING) -> list[dict[str, Any]]:
+    """Harmonic levels of the slow-time recording, one row per stretch of :data:`SEGMENT_S`.
+
+    The chest bin's I/Q as the file holds it: circle-fit centre removal, unwrapping, displacement (at
+    the reader's default 60 GHz carrier, which scales ``fundamental_mm`` only; a 77 GHz sensor would
+    make it 0.78 times as large), each stretch detrended on its own as the Infineon one is.
+
+    Raises
+    ------
+    ConfigError
+        When the file is not there (a clone without ``../shared``).
+    """
+    from activevital.services.radar_ingest.drivers.slowtime import read_slowtime
+
+    if not path.is_file():
+        raise ConfigError(f"breath-harmonics: the slow-time recording {path} is not there (../shared/data)")
+    recording = read_slowtime(path, sample_rate_hz=SLOWTIME_FS_HZ)
+    iq, fs = recording.iq, recording.sample_rate_hz
+    phase = unwrapped_phase(iq, center=circle_fit_center(iq))
+    displacement = -phase * (299_792_458.0 / recording.carrier_frequency_hz) / (4.0 * np.pi) * 1e3
+    length = round(SEGMENT_S * fs)
+    return [
+        {
+            "start_s": k * length / fs,
+            **harmonic_levels_db(_detrended(displacement[k * length : (k + 1) * length]), fs),
+        }
+        for k in range(displacement.size // length)
+    ]
+
+
 def _sim_task(args: tuple[Any, int, float]) -> dict[str, Any]:
     from activevital.evaluation.tables import simulate, static_scenario
 
@@ -119,6 +166,7 @@ def run(
     seed: int = DEFAULT_SEED,
     workers: int = 1,
     folder: Path = REAL_RECORDING,
+    slowtime: Path = SLOWTIME_RECORDING,
 ) -> dict[str, Any]:
     """Real and simulated harmonic levels and their comparison; the JSON object the command prints."""
     from activevital.evaluation.tables import _pool_map
@@ -126,13 +174,15 @@ def run(
 
     started = time.monotonic()
     real = real_levels(folder)
-    duration_s = 19.8
+    stretches = slowtime_levels(slowtime)
+    duration_s = SEGMENT_S
     scenarios = random_scenarios(subjects, seed, duration_s=duration_s)
     sim = _pool_map(_sim_task, [(s, seed + i, duration_s) for i, s in enumerate(scenarios)], workers, "sim")
     comparison = []
     for k in HARMONICS:
         key = f"h{k}_db"
         r = np.array([row[key] for row in real])
+        t = np.array([row[key] for row in stretches])
         s = np.array([row[key] for row in sim])
         comparison.append(
             {
@@ -140,10 +190,14 @@ def run(
                 "real_median_db": float(np.median(r)),
                 "real_min_db": float(r.min()),
                 "real_max_db": float(r.max()),
+                "slowtime_median_db": float(np.median(t)),
+                "slowtime_min_db": float(t.min()),
+                "slowtime_max_db": float(t.max()),
                 "sim_p10_db": float(np.percentile(s, 10)),
                 "sim_median_db": float(np.median(s)),
                 "sim_p90_db": float(np.percentile(s, 90)),
                 "sim_minus_real_db": float(np.median(s) - np.median(r)),
+                "sim_minus_slowtime_db": float(np.median(s) - np.median(t)),
             }
         )
     in_band = [c for c in comparison if c["harmonic"] >= 4]
@@ -151,33 +205,38 @@ def run(
         "benchmark": "breath-harmonics",
         "simulated": "the sim rows only",
         "real_file": str(folder),
+        "slowtime_file": str(slowtime),
         "real_reference": "none (no reference sensor); the real rows are measurements, not errors",
         "seed": seed,
         "seeds": {"subjects": seed, "set": seed_set(seed)},
         "subjects": subjects,
         "duration_s": duration_s,
         "real": real,
+        "slowtime": stretches,
         "sim": sim,
         "comparison": comparison,
         # harmonics 4 and up fall into 0.8-2.0 Hz at 12-30 /min: the ones that matter for heart rate.
         # Positive: the simulated breaths are richer in them than the real person's.
         "sim_minus_real_db_k4_up": float(np.mean([c["sim_minus_real_db"] for c in in_band])),
+        "sim_minus_slowtime_db_k4_up": float(np.mean([c["sim_minus_slowtime_db"] for c in in_band])),
         "markdown": markdown(comparison),
         "seconds": round(time.monotonic() - started, 1),
     }
 
 
 def markdown(comparison: list[dict[str, Any]]) -> str:
-    """One row per harmonic: real median (range over receivers) beside the simulated 10/50/90 %."""
+    """One row per harmonic: each real recording's median (and range) beside the simulated 10/50/90 %."""
     lines = [
-        "| harmonic | real, median (min..max over rx) [dB] | simulated p10 / median / p90 [dB] | sim - real [dB] |",
-        "|---|---|---|---|",
+        "| harmonic | Infineon, median (min..max over rx) [dB] | slow-time br1, median (min..max over "
+        "stretches) [dB] | simulated p10 / median / p90 [dB] | sim - Infineon / sim - br1 [dB] |",
+        "|---|---|---|---|---|",
     ]
     for c in comparison:
         lines.append(
             f"| {c['harmonic']} | {c['real_median_db']:.0f} ({c['real_min_db']:.0f}..{c['real_max_db']:.0f}) | "
+            f"{c['slowtime_median_db']:.0f} ({c['slowtime_min_db']:.0f}..{c['slowtime_max_db']:.0f}) | "
             f"{c['sim_p10_db']:.0f} / {c['sim_median_db']:.0f} / {c['sim_p90_db']:.0f} | "
-            f"{c['sim_minus_real_db']:+.0f} |"
+            f"{c['sim_minus_real_db']:+.0f} / {c['sim_minus_slowtime_db']:+.0f} |"
         )
     return "\n".join(lines)
 
@@ -192,6 +251,12 @@ def add_arguments(parser) -> None:
     parser.add_argument(
         "--recording", type=Path, default=REAL_RECORDING, help="the BGT60TR13C recording folder"
     )
+    parser.add_argument(
+        "--slowtime",
+        type=Path,
+        default=SLOWTIME_RECORDING,
+        help=f"the slow-time I/Q CSV (radarmimo layout, {SLOWTIME_FS_HZ:g} Hz)",
+    )
 
 
 def run_benchmark(args) -> dict[str, Any]:
@@ -199,4 +264,4 @@ def run_benchmark(args) -> dict[str, Any]:
     from activevital.evaluation.tables import check_run_arguments
 
     check_run_arguments(args, "bench breath-harmonics")
-    return run(args.subjects, args.seed, args.workers, args.recording)
+    return run(args.subjects, args.seed, args.workers, args.recording, args.slowtime)
