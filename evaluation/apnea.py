@@ -21,11 +21,17 @@ Scored per recording with a hold, against the simulator's breath peaks:
 
 Nothing is tuned here: the command measures the alarm as it is, on the seed it is given (a report
 seed by default, the draw ``bench tables`` reports on).
+
+``--out DIR`` (default ``runs/bench``) also gets ``fig_apnea_holds.png`` (where matplotlib is installed): one line per hold recording,
+around the hold, with the true breaths, the breaths the alarm core counted, the windows flagged with
+body motion, when the alarm was due and when it came, so that a missed or late hold shows why.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -121,6 +127,12 @@ def _task(args: tuple[Scenario, str, str]) -> dict[str, Any]:
         threshold = last + _APNEA_S
         mine = [t for t in raised if start <= t <= end + LATE_S]
         held = [p for p in counted if last + 1.0 < p <= end]
+        near = (start - 25.0, end + AFTER_S)
+        out.update(
+            true_breaths_s=[float(b) for b in breaths if near[0] <= b <= near[1]],
+            counted_breaths_s=[float(p) for p in counted if near[0] <= p <= near[1]],
+            motion_windows_s=[float(t) for t in moving if near[0] <= t <= near[1]],
+        )
         out.update(
             threshold_s=threshold,
             detected=bool(mine),
@@ -140,6 +152,7 @@ def run_apnea(
     seed: int = REPORT_SEED,
     workers: int = 1,
     algorithm: str = "activevital",
+    out_dir: Path | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark; the JSON object ``activevital bench apnea`` prints.
 
@@ -178,7 +191,7 @@ def run_apnea(
                 "control_hours": round(control_h, 3),
             }
         )
-    return {
+    result = {
         "benchmark": "apnea",
         "simulated": True,
         "algorithm": algorithm,
@@ -192,6 +205,90 @@ def run_apnea(
         "seconds": round(time.monotonic() - started, 1),
         "environment": environment(),
     }
+    result["figures"] = []
+    # matplotlib is in the dev extra only, as for ``bench tables``
+    if out_dir is not None and importlib.util.find_spec("matplotlib") is not None:
+        result["figures"] = [str(figure(results, seed, out_dir))]
+    return result
+
+
+def figure(recordings: list[dict[str, Any]], seed: int, out_dir: Path) -> Path:
+    """``fig_apnea_holds.png`` under ``out_dir``: each hold recording on its own line, time from its
+    hold's start; true breaths (grey), breaths the alarm core counted (blue), ends of windows flagged
+    with body motion (orange), the hold (shaded), when the alarm was due (black) and came (red)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paradigms = [p for p in PARADIGMS if any(r["paradigm"] == p for r in recordings)]
+    fig, axes = plt.subplots(
+        1,
+        len(paradigms),
+        figsize=(
+            6.0 * len(paradigms),
+            0.45 * max(sum(r["paradigm"] == p for r in recordings) for p in paradigms) + 1.6,
+        ),
+        sharex=True,
+        squeeze=False,
+    )
+    for ax, paradigm in zip(axes[0], paradigms, strict=True):
+        mine = [r for r in recordings if r["paradigm"] == paradigm]
+        for row, r in enumerate(mine):
+            start, end = r["hold_s"]
+            ax.axvspan(0.0, end - start, color="0.93", zorder=0)
+            ax.scatter(
+                _since(start, r["true_breaths_s"]),
+                [row + 0.18] * len(r["true_breaths_s"]),
+                marker="|",
+                s=60,
+                c="0.55",
+            )
+            ax.scatter(
+                _since(start, r["counted_breaths_s"]),
+                [row - 0.05] * len(r["counted_breaths_s"]),
+                marker="o",
+                s=14,
+                c="C0",
+            )
+            ax.scatter(
+                _since(start, r["motion_windows_s"]),
+                [row - 0.28] * len(r["motion_windows_s"]),
+                marker="s",
+                s=6,
+                c="C1",
+            )
+            ax.plot([r["threshold_s"] - start] * 2, [row - 0.4, row + 0.4], c="k", lw=1)
+            raised = [t - start for t in r["alarms_s"]]
+            ax.scatter(raised, [row] * len(raised), marker="v", s=50, c="C3", zorder=4)
+            if not r["detected"]:
+                ax.text(end - start + AFTER_S, row, " missed", va="center", fontsize=7, color="C3")
+        ax.set_yticks(range(len(mine)), [r["subject"].rsplit("-", 1)[-1] for r in mine])
+        ax.set_ylim(len(mine) - 0.5, -0.5)
+        ax.set_xlabel("time from the hold's start [s]")
+        ax.set_ylabel("subject")
+        ax.set_title(paradigm)
+    handles = [
+        plt.Line2D([], [], ls="", marker="|", c="0.55", ms=9, label="true breath"),
+        plt.Line2D([], [], ls="", marker="o", c="C0", ms=4, label="breath counted"),
+        plt.Line2D([], [], ls="", marker="s", c="C1", ms=3, label="window flagged motion (its end)"),
+        plt.Line2D([], [], c="k", lw=1, label="alarm due (last true breath + apnea_s)"),
+        plt.Line2D([], [], ls="", marker="v", c="C3", ms=7, label="apnea raised"),
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8, frameon=False)
+    fig.suptitle(
+        f"SIMULATED, seed {seed}: each subject holds its breath for {HOLD_S:g} s (shaded)", fontsize=9
+    )
+    fig.tight_layout(rect=(0, 0.06, 1, 0.97))
+    path = out_dir / "fig_apnea_holds.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _since(origin: float, times: list[float]) -> list[float]:
+    return [t - origin for t in times]
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
@@ -227,9 +324,12 @@ def add_arguments(parser) -> None:
     parser.add_argument(
         "--algorithm", default="activevital", metavar="NAME", help="vitals algorithm (default activevital)"
     )
+    parser.add_argument(
+        "--out", type=Path, default=Path("runs/bench"), help="folder of the figure (fig_apnea_holds.png)"
+    )
 
 
 def run_benchmark(args) -> dict[str, Any]:
     """``activevital bench apnea`` with the parsed options."""
     check_run_arguments(args, "bench apnea")
-    return run_apnea(args.subjects, args.seed, args.workers, args.algorithm)
+    return run_apnea(args.subjects, args.seed, args.workers, args.algorithm, args.out)

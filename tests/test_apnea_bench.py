@@ -41,7 +41,7 @@ def test_an_unknown_algorithm_or_a_bad_count_is_one_clear_error() -> None:
 
 
 @pytest.mark.slow
-def test_a_held_breath_raises_the_apnea_on_time_and_the_control_raises_none() -> None:
+def test_a_held_breath_raises_the_apnea_on_time_and_the_control_raises_none(tmp_path) -> None:
     result = apnea._task((_scenario(), "static", "activevital"))
     json.dumps(result)
     start, _ = result["hold_s"]
@@ -53,6 +53,13 @@ def test_a_held_breath_raises_the_apnea_on_time_and_the_control_raises_none() ->
     assert all(start <= t <= start + 1.0 for t in result["breaths_in_hold_s"]), result
     assert result["breaths_in_hold"] == len(result["breaths_in_hold_s"]) <= 1
     assert result["early_alarms"] == 0 and result["control_alarms"] == 0, result
+    # what the figure draws: the last true breath before the hold sets the threshold, the breaths
+    # counted in the hold are among those drawn, and the figure is a real PNG
+    assert result["threshold_s"] - 20.0 in result["true_breaths_s"]
+    assert set(result["breaths_in_hold_s"]) <= set(result["counted_breaths_s"])
+    assert any(t < start for t in result["counted_breaths_s"])  # the breathing before the hold counted
+    path = apnea.figure([result], 1003, tmp_path / "figs")
+    assert path.name == "fig_apnea_holds.png" and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = apnea.markdown(
         [
             {
