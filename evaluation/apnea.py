@@ -212,6 +212,14 @@ def run_apnea(
     return result
 
 
+_MARKS = (
+    ("true_breaths_s", 0.18, "|", 60, "0.55"),
+    ("counted_breaths_s", -0.05, "o", 14, "C0"),
+    ("motion_windows_s", -0.28, "s", 6, "C1"),
+)
+"""(field, offset from the line, marker, size, colour) of each kind of time ``figure`` draws."""
+
+
 def figure(recordings: list[dict[str, Any]], seed: int, out_dir: Path) -> Path:
     """``fig_apnea_holds.png`` under ``out_dir``: each hold recording on its own line, time from its
     hold's start; true breaths (grey), breaths the alarm core counted (blue), ends of windows flagged
@@ -238,27 +246,9 @@ def figure(recordings: list[dict[str, Any]], seed: int, out_dir: Path) -> Path:
         for row, r in enumerate(mine):
             start, end = r["hold_s"]
             ax.axvspan(0.0, end - start, color="0.93", zorder=0)
-            ax.scatter(
-                _since(start, r["true_breaths_s"]),
-                [row + 0.18] * len(r["true_breaths_s"]),
-                marker="|",
-                s=60,
-                c="0.55",
-            )
-            ax.scatter(
-                _since(start, r["counted_breaths_s"]),
-                [row - 0.05] * len(r["counted_breaths_s"]),
-                marker="o",
-                s=14,
-                c="C0",
-            )
-            ax.scatter(
-                _since(start, r["motion_windows_s"]),
-                [row - 0.28] * len(r["motion_windows_s"]),
-                marker="s",
-                s=6,
-                c="C1",
-            )
+            for key, offset, marker, size, color in _MARKS:
+                times = _since(start, r[key])
+                ax.scatter(times, [row + offset] * len(times), marker=marker, s=size, c=color)
             ax.plot([r["threshold_s"] - start] * 2, [row - 0.4, row + 0.4], c="k", lw=1)
             raised = [t - start for t in r["alarms_s"]]
             ax.scatter(raised, [row] * len(raised), marker="v", s=50, c="C3", zorder=4)

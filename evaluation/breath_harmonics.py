@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from activevital.common.errors import ConfigError
-from activevital.common.messages import RadarConfig, RadarFrame
+from activevital.common.messages import SPEED_OF_LIGHT_M_S, RadarConfig, RadarFrame
 from activevital.evaluation.seeds import seed_set
 from activevital.services.vitals.dsp.phase import circle_fit_center, unwrapped_phase
 from activevital.services.vitals.dsp.range import range_profile
@@ -140,7 +140,7 @@ def slowtime_levels(path: Path = SLOWTIME_RECORDING) -> list[dict[str, Any]]:
     recording = read_slowtime(path, sample_rate_hz=SLOWTIME_FS_HZ)
     iq, fs = recording.iq, recording.sample_rate_hz
     phase = unwrapped_phase(iq, center=circle_fit_center(iq))
-    displacement = -phase * (299_792_458.0 / recording.carrier_frequency_hz) / (4.0 * np.pi) * 1e3
+    displacement = -phase * (SPEED_OF_LIGHT_M_S / recording.carrier_frequency_hz) / (4.0 * np.pi) * 1e3
     length = round(SEGMENT_S * fs)
     return [
         {
