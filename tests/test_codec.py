@@ -56,10 +56,15 @@ def test_arrays_travel_as_raw_bytes() -> None:
 
 def test_non_contiguous_and_big_endian_arrays_encode_as_their_values() -> None:
     base = np.arange(3 * 4 * 10, dtype=np.int16).reshape(3, 4, 10)
-    for adc in (base[:, :, ::2], base.astype(">i2")):
-        frame = m.RadarFrame(header=header(), config_id="x", frame_index=0, adc=adc.astype(adc.dtype))
-        decoded = codec.decode(codec.encode(frame), m.RadarFrame)
+    strided, fortran, big = base[:, :, ::2], np.asfortranarray(base), base.astype(">i2")
+    assert not strided.flags.c_contiguous and not fortran.flags.c_contiguous
+    for adc in (strided, fortran, big, big[:, ::-1]):
+        frame = m.RadarFrame(header=header(), config_id="x", frame_index=0, adc=adc)
+        payload = codec.encode(frame)
+        decoded = codec.decode(payload, m.RadarFrame)
         assert np.array_equal(decoded.adc, adc)
+        assert decoded.adc.dtype.str == "<i2" and b"<i2" in payload
+        assert len(payload) == len(codec.encode(frame.model_copy(update={"adc": np.array(adc)})))
 
 
 def test_wrong_schema_is_refused_with_names() -> None:
