@@ -227,6 +227,7 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
         reference_time_column=a.reference_time_column,
         reference_offset_s=a.reference_offset,
         reference_invert=a.reference_invert or None,
+        windows=a.windows,
     )
     if a.json:
         print(json.dumps(report))
@@ -553,6 +554,12 @@ def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
         help="negate an ECG/PPG/resp waveform before peak detection (a belt that slackens on inhalation)",
     )
     p.add_argument("--window", type=float, help="analysis window [s] (default 20; whole record if shorter)")
+    p.add_argument(
+        "--windows",
+        action="store_true",
+        help="also list every window: BR, HR, its quality and whether the gate trusted it, HR / BR, the "
+        "breath intervals' spread, flags (JSON: per_window)",
+    )
     p.add_argument("--json", action="store_true")
 
     p = add("query", _cmd_query, "ask a running vitals service")

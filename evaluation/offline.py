@@ -270,8 +270,11 @@ def evaluate_recording(
     reference_time_column: str | None = None,
     reference_offset_s: float | None = None,
     reference_invert: bool | None = None,
+    windows: bool = False,
 ) -> dict[str, Any]:
     """Recompute the vitals of a recording and score them (truth, references, or estimates alone).
+
+    ``windows`` adds ``per_window``, one row per window (:func:`~.protocol.window_rows`).
 
     ``reference`` is one or more reference CSVs (:mod:`activevital.evaluation.references`: ECG, PPG,
     respiration belt or labelled rates); ``reference_kind``, ``reference_fs``, ``reference_column``,
@@ -320,13 +323,23 @@ def evaluate_recording(
         )
     if run.statuses:
         report["alignment"] = alignment_summary(run)
+    if windows:
+        from activevital.evaluation.protocol import window_rows
+
+        report["per_window"] = window_rows(estimates, first_ns)
     return report
 
 
 def print_report(report: dict[str, Any]) -> None:
     """A readable rendering of :func:`evaluate_recording`'s report."""
+    from activevital.evaluation.protocol import format_window_rows
+
     for k, v in report.items():
-        if isinstance(v, float):
+        if k == "per_window":
+            print("per window:")
+            for line in format_window_rows(v):
+                print("  " + line)
+        elif isinstance(v, float):
             print(f"{k:22s} {v:.3f}")
         elif isinstance(v, dict):
             print(f"{k}:")

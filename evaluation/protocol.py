@@ -47,11 +47,13 @@ __all__ = [
     "evaluate",
     "evaluate_against_events",
     "evaluate_against_reference",
+    "format_window_rows",
     "hr_scored_windows",
     "match_intervals",
     "merge_peaks",
     "reference_hr_bpm",
     "score_paper_protocol",
+    "window_rows",
 ]
 
 MISSING_HR_ERROR_BPM = 30.0
@@ -256,6 +258,56 @@ def estimates_only(estimates: Sequence[VitalsEstimate]) -> dict[str, float | int
         "range_m": stat(ranges, np.median),
         "motion_windows": sum(1 for e in estimates if e.motion),
     }
+
+
+def window_rows(estimates: Sequence[VitalsEstimate], first_ns: int) -> list[dict[str, Any]]:
+    """One row per window, what the chain decided in it (``activevital evaluate --windows``).
+
+    ``end_s`` [s] is the window's last frame after ``first_ns`` (the recording's first radar stamp);
+    ``hr_bpm`` the ungated heart rate, ``hr_trusted`` whether the gate trusted it; ``hr_over_br`` the
+    heart rate in multiples of the breathing rate (a heart read on a breathing harmonic sits near a whole
+    number); ``breath_interval_cv`` the spread of the window's breath intervals (std / mean, from three
+    intervals on), which a metronome, a ventilator or a phantom keeps far below a person's.
+    """
+    rows = []
+    for e in sorted(estimates, key=lambda e: e.window_end_ns):
+        hr = e.hr_ungated_bpm if e.hr_ungated_bpm is not None else e.hr_bpm
+        br = e.br_bpm if e.br_bpm is not None else e.br_ungated_bpm
+        intervals = np.asarray(e.breath_intervals_s, dtype=np.float64)
+        rows.append(
+            {
+                "end_s": (e.window_end_ns - first_ns) / 1e9,
+                "br_per_min": br,
+                "br_trusted": e.br_valid,
+                "hr_bpm": hr,
+                "hr_quality_db": e.hr_quality_db,
+                "hr_trusted": e.hr_valid,
+                "hr_over_br": hr / br if hr is not None and br else None,
+                "breath_interval_cv": (
+                    float(intervals.std() / intervals.mean())
+                    if intervals.size >= 3 and intervals.mean() > 0
+                    else None
+                ),
+                "flags": list(e.flags),
+            }
+        )
+    return rows
+
+
+def format_window_rows(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """:func:`window_rows` as text lines, a header first; ``--`` where a value is missing."""
+
+    def num(value: float | None, width: int, decimals: int) -> str:
+        return "--".rjust(width) if value is None else f"{value:{width}.{decimals}f}"
+
+    lines = ["   end [s]  BR [/min]  HR [bpm]  quality [dB]  trusted  HR/BR  breath CV  flags"]
+    for r in rows:
+        lines.append(
+            f"{num(r['end_s'], 10, 1)} {num(r['br_per_min'], 10, 1)} {num(r['hr_bpm'], 9, 1)} "
+            f"{num(r['hr_quality_db'], 13, 1)} {'yes' if r['hr_trusted'] else 'no':>8s} "
+            f"{num(r['hr_over_br'], 6, 2)} {num(r['breath_interval_cv'], 10, 3)}  {','.join(r['flags'])}"
+        )
+    return lines
 
 
 def evaluate_against_reference(

@@ -191,6 +191,16 @@ def test_real_25_per_min_recording_imports_and_gives_25_per_min(tmp_path: Path) 
     # the file's name says 25 breaths/min; the median of the valid 20-s windows over the recording
     assert abs(report["br_median_bpm"] - 25.0) <= 1.0, report
     assert report["br_windows"] >= 30
+    # every window listed, as the README's real-data section reads them
+    listed = json.loads(activevital("evaluate", str(out), "--windows", "--json").stdout)
+    rows = listed["per_window"]
+    assert len(rows) == 40 and sum(r["hr_trusted"] for r in rows) == listed["hr_windows"]
+    assert [round(r["end_s"]) for r in rows] == list(range(20, 100, 2))
+    # breaths as even as a metronome's: a person's vary 5-12 % (docs/simulator.md), these far less
+    spreads = [r["breath_interval_cv"] for r in rows[-20:] if r["breath_interval_cv"] is not None]
+    assert len(spreads) >= 15 and float(np.median(spreads)) < 0.03
+    text = activevital("evaluate", str(out), "--windows").stdout
+    assert "per window:" in text and text.count(" low_quality") >= 20
 
 
 def test_real_unlabelled_recording_imports_and_yields_a_breathing_rate(tmp_path: Path) -> None:
@@ -201,3 +211,56 @@ def test_real_unlabelled_recording_imports_and_yields_a_breathing_rate(tmp_path:
     report = json.loads(activevital("evaluate", str(out), "--json").stdout)
     assert report["br_windows"] > 0
     assert 4.0 < report["br_median_bpm"] < 40.0  # a breathing rate, not a number off the band
+
+
+def test_window_rows_list_every_window_in_order_with_what_the_chain_decided() -> None:
+    from activevital.common.messages import VitalsEstimate
+    from activevital.evaluation.protocol import format_window_rows, window_rows
+
+    def estimate(end_s: float, **fields) -> VitalsEstimate:
+        return VitalsEstimate(
+            header=Header(stamp_ns=round(end_s * 1e9)),
+            algorithm="activevital",
+            window_start_ns=round((end_s - 20) * 1e9),
+            window_end_ns=round(end_s * 1e9),
+            range_bin=3,
+            range_m=0.5,
+            frames=400,
+            **fields,
+        )
+
+    first_ns = 5_000_000_000
+    rows = window_rows(
+        [
+            estimate(
+                27.0,
+                hr_ungated_bpm=100.0,
+                br_bpm=25.0,
+                br_valid=True,
+                hr_quality_db=-3.0,
+                breath_intervals_s=[2.4, 2.4, 2.4, 2.4],
+            ),
+            estimate(
+                25.0,
+                hr_bpm=70.0,
+                hr_valid=True,
+                br_ungated_bpm=14.0,
+                breath_intervals_s=[4.0, 5.0],
+                flags=["motion"],
+            ),
+            estimate(29.0, flags=["low_quality"]),
+        ],
+        first_ns,
+    )
+    assert [r["end_s"] for r in rows] == [20.0, 22.0, 24.0]  # sorted, from the first radar stamp
+    assert rows[0]["hr_bpm"] == 70.0 and rows[0]["hr_trusted"] and rows[0]["br_per_min"] == 14.0
+    assert rows[0]["hr_over_br"] == pytest.approx(5.0) and rows[0]["breath_interval_cv"] is None
+    assert rows[1]["hr_bpm"] == 100.0 and not rows[1]["hr_trusted"] and rows[1]["hr_over_br"] == 4.0
+    assert rows[1]["breath_interval_cv"] == pytest.approx(0.0)
+    assert rows[2]["hr_bpm"] is None and rows[2]["hr_over_br"] is None
+    lines = format_window_rows(rows)
+    assert len(lines) == 4 and "trusted" in lines[0]
+    assert lines[1].split()[:6] == ["20.0", "14.0", "70.0", "--", "yes", "5.00"] and lines[1].endswith(
+        "motion"
+    )
+    assert lines[3].split()[1:3] == ["--", "--"]
