@@ -67,8 +67,13 @@ def free_port() -> int:
 
 
 def port_is_free(port: int, host: str = "127.0.0.1") -> bool:
-    """True when nothing listens on ``host:port`` (TCP) right now, so a router could bind it."""
+    """True when nothing listens on ``host:port`` (TCP) right now, so a router could bind it.
+
+    Bound as Zenoh binds its listeners, with ``SO_REUSEADDR``: the connections of a router that just
+    stopped linger in TIME_WAIT for a minute, which keep a plain bind out but not a router's (Linux
+    still refuses it while anything listens there)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind((host, port))
         except OSError:

@@ -326,8 +326,16 @@ def subscribe(
 def get(
     zsession, selector: str, cls: type[M], timeout_s: float = 2.0, payload: bytes | None = None
 ) -> list[M]:
-    """Query ``selector`` and return every reply that decodes as ``cls`` (error replies raise BusError)."""
-    replies = zsession.get(selector, timeout=timeout_s, payload=payload)
+    """Query ``selector`` and return every reply that decodes as ``cls`` (error replies raise BusError).
+
+    Every reply counts: a queryable of this project answers a list (the history, the open alarms) as
+    several replies on its one key, which Zenoh's default consolidation would cut to the newest one
+    whenever the selector has no ``_time``."""
+    import zenoh
+
+    replies = zsession.get(
+        selector, timeout=timeout_s, payload=payload, consolidation=zenoh.ConsolidationMode.NONE
+    )
     messages: list[M] = []
     for reply in replies:
         if reply.ok is None:

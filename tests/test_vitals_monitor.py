@@ -158,6 +158,9 @@ def test_apnea_alarm_survives_a_killed_vitals_service(router_endpoint: str, tmp_
                 s, key(ROBOT, "vitals/history") + f"?_time=]{lo / 1e9}..{hi / 1e9}]", m.VitalsEstimate, 5.0
             )
             assert [e.header.stamp_ns for e in part] == sorted(t for t in kept if lo < t <= hi)
+            # `query vitals --history S` (`?seconds=S`, no `_time`): every estimate of the span, not the newest
+            rows = json.loads(_cli(["query", "vitals", "--history", "100000", "--json"], env).stdout)
+            assert {round(r["stamp_s"] * 1e9) for r in rows} >= set(published) and len(published) > 1
             for sub in subs:
                 sub.undeclare()
 
