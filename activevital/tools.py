@@ -33,20 +33,27 @@ def _fmt(value: float | None, unit: str) -> str:
 
 def query_vitals(bus: BusSettings, history_s: float | None, as_json: bool, timeout_s: float) -> int:
     """Print the latest estimate (or the last ``history_s`` seconds) from the live vitals service."""
+    selector = (
+        bus.key(Stream.VITALS_LATEST)
+        if history_s is None
+        else f"{bus.key(Stream.VITALS_HISTORY)}?seconds={history_s}"
+    )
     with session(bus, connect_timeout_s=connect_timeout(timeout_s)) as s:
-        if history_s is None:
-            estimates = get(s, bus.key(Stream.VITALS_LATEST), VitalsEstimate, timeout_s=timeout_s)
-        else:
-            estimates = get(
-                s,
-                f"{bus.key(Stream.VITALS_HISTORY)}?seconds={history_s}",
-                VitalsEstimate,
-                timeout_s=timeout_s,
-            )
+        estimates = get(s, selector, VitalsEstimate, timeout_s=timeout_s)
+        alive = bool(estimates) or any(
+            r.ok is not None
+            for r in s.liveliness().get(liveliness_key(bus.robot_id, "vitals"), timeout=min(timeout_s, 2.0))
+        )
+    if not estimates and alive:
+        span = "yet (its first window ends one window length after the first radar frame)"
+        raise BusError(
+            f"the vitals service of robot {bus.robot_id!r} answers {selector} but holds no estimate "
+            + (span if history_s is None else f"of the last {history_s:g} s")
+        )
     if not estimates:
         raise BusError(
-            f"no answer on {bus.key(Stream.VITALS_LATEST)} within {timeout_s} s: is the vitals service running "
-            f"(robot id {bus.robot_id!r}, endpoint {bus.connect}) and has it completed a first window?"
+            f"no vitals service answered {selector} within {timeout_s} s: is it running "
+            f"(robot id {bus.robot_id!r}, endpoint {bus.connect})?"
         )
     if as_json:
         rows = [_estimate_row(e) for e in estimates]

@@ -246,11 +246,53 @@ def _set_stop_on_signals(read_fd: int) -> None:
                 event.set()
 
 
+def _open_unless_stopped(bus: BusSettings, stop: threading.Event, poll_s: float = 0.1):
+    """The session of ``bus``, or None when ``stop`` is set first.
+
+    A client waits for its router for as long as it takes (systemd may start the service first), inside
+    ``zenoh.open``, which no signal interrupts: opened in the main thread, a SIGTERM to a service whose
+    router never came was seen by no one until SIGKILL. So the session opens in a daemon thread (Zenoh
+    lets the interpreter run meanwhile) and the main thread watches ``stop``; a session that opens after
+    the service gave up is closed by that thread.
+    """
+    opened = threading.Event()
+    outcome: dict[str, Any] = {}
+    lock = threading.Lock()
+
+    def open_it() -> None:
+        try:
+            zsession = open_session(bus)
+        except BaseException as exc:  # handed to the main thread, which raises it
+            outcome["error"] = exc
+        else:
+            with lock:
+                abandoned = outcome.get("abandoned", False)
+                outcome["session"] = zsession
+            if abandoned:
+                zsession.close()
+        finally:
+            opened.set()
+
+    threading.Thread(target=open_it, name="bus-open", daemon=True).start()
+    while not opened.wait(poll_s):
+        if stop.is_set():
+            with lock:
+                if "session" not in outcome:
+                    outcome["abandoned"] = True
+                    return None
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["session"]
+
+
 def run_service(name: str, bus: BusSettings, body: Callable[[ServiceContext], None]) -> int:
     """Run ``body`` as service ``name`` until SIGINT/SIGTERM; returns the process exit code."""
     stop = threading.Event()
     install_stop_handlers(stop)
-    zsession = open_session(bus)
+    zsession = _open_unless_stopped(bus, stop)
+    if zsession is None:
+        log.info("%s stopped before a router answered at %s", name, bus.connect or bus.listen)
+        return 0
     ctx = ServiceContext(name, bus, zsession, stop)
     token = None
     try:

@@ -53,3 +53,41 @@ def test_the_doctor_without_a_router_reports_it_unreachable() -> None:
     report = json.loads(out.stdout.strip().splitlines()[-1])
     assert out.returncode != 0 and report["router"] == {"reachable": False}
     assert any(f"no Zenoh router answered at {endpoint}" in p for p in report["problems"]), report
+
+
+@pytest.mark.parametrize(
+    "command", [["record", "-o", "{tmp}/r.mcap"], ["vitals", "--store", "{tmp}/v.sqlite"]]
+)
+def test_a_service_waiting_for_its_router_stops_on_sigterm(command: list[str], tmp_path) -> None:
+    """A service retries its router for good (systemd may start it first), but SIGTERM (what systemd's
+    stop sends) still ends it at once, with nothing left running."""
+    import signal
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "activevital.cli",
+            *[c.format(tmp=tmp_path) for c in command],
+            "--connect",
+            endpoint,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
+    try:
+        time.sleep(3.0)  # well inside the wait for the router
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGTERM)
+        started = time.monotonic()
+        _, err = proc.communicate(timeout=10)
+        assert time.monotonic() - started < 5.0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert "stopped before a router answered at" in err and "Traceback" not in err, err

@@ -255,3 +255,30 @@ def test_radar_faults_raise_a_sensor_fault_alarm(router_endpoint: str, tmp_path:
             sub.undeclare()
     finally:
         stop_process(proc, timeout_s=10.0)
+
+
+def test_query_vitals_before_a_first_window_says_the_service_holds_none_yet(
+    router_endpoint: str, tmp_path: Path
+) -> None:
+    robot = "monitor-empty"
+    env = cli_env(router_endpoint, robot)
+    proc = start_cli(["vitals", "--store", str(tmp_path / "v.sqlite")], env, tmp_path / "vitals.log")
+    bus = BusSettings(robot_id=robot, connect=[router_endpoint])
+    try:
+        with session(bus) as s:
+
+            def ready() -> bool:
+                replies = get(s, status_key(robot, "vitals"), m.Status, timeout_s=1.0)
+                return bool(replies) and replies[0].detail.get("ready") == "true"
+
+            wait_for(ready, 60.0, "the vitals service to be ready", interval_s=0.3)
+        latest = _cli(["query", "vitals"], env)
+        history = _cli(["query", "vitals", "--history", "60"], env)
+    finally:
+        stop_process(proc, timeout_s=10.0)
+    assert latest.returncode == history.returncode == 2
+    assert latest.stderr.strip() == (
+        f"activevital: error: the vitals service of robot {robot!r} answers activevital/{robot}/vitals/latest "
+        "but holds no estimate yet (its first window ends one window length after the first radar frame)"
+    )
+    assert history.stderr.strip().endswith("but holds no estimate of the last 60 s"), history.stderr
