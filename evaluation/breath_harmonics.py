@@ -100,6 +100,25 @@ def harmonic_levels_db(displacement_mm: np.ndarray, fs_hz: float) -> dict[str, f
     return out
 
 
+def breath_interval_cv(displacement_mm: np.ndarray, fs_hz: float) -> float | None:
+    """Spread of the breath intervals (std / mean) that our chain's breathing branch finds in a stretch,
+    as ``activevital evaluate --windows`` reports it per window; None with fewer than three intervals."""
+    from activevital.services.vitals.algorithms.base import ChainParams, breath_branch
+
+    _, _, peaks_s, _, _ = breath_branch(np.asarray(displacement_mm) * 1e-3, fs_hz, ChainParams())
+    intervals = np.diff(np.asarray(peaks_s, dtype=np.float64))
+    if intervals.size < 3 or not intervals.mean() > 0:
+        return None
+    return float(intervals.std() / intervals.mean())
+
+
+def _levels(displacement_mm: np.ndarray, fs_hz: float) -> dict[str, Any]:
+    return {
+        **harmonic_levels_db(displacement_mm, fs_hz),
+        "breath_interval_cv": breath_interval_cv(displacement_mm, fs_hz),
+    }
+
+
 def real_levels(folder: Path = REAL_RECORDING) -> list[dict[str, Any]]:
     """Harmonic levels of the real recording, one row per receiver.
 
@@ -116,8 +135,7 @@ def real_levels(folder: Path = REAL_RECORDING) -> list[dict[str, Any]]:
     frames = list(frames_iter)
     fs = 1.0 / config.frame_period_s
     return [
-        {"rx": rx, **harmonic_levels_db(chest_displacement_mm(config, frames, rx), fs)}
-        for rx in range(config.num_rx)
+        {"rx": rx, **_levels(chest_displacement_mm(config, frames, rx), fs)} for rx in range(config.num_rx)
     ]
 
 
@@ -145,7 +163,7 @@ def slowtime_levels(path: Path = SLOWTIME_RECORDING) -> list[dict[str, Any]]:
     return [
         {
             "start_s": k * length / fs,
-            **harmonic_levels_db(_detrended(displacement[k * length : (k + 1) * length]), fs),
+            **_levels(_detrended(displacement[k * length : (k + 1) * length]), fs),
         }
         for k in range(displacement.size // length)
     ]
@@ -157,8 +175,14 @@ def _sim_task(args: tuple[Any, int, float]) -> dict[str, Any]:
     scenario, _, duration_s = args
     rec = simulate(static_scenario(scenario), "static", duration_s)
     fs = 1.0 / rec.config.frame_period_s
-    levels = harmonic_levels_db(chest_displacement_mm(rec.config, rec.frames), fs)
-    return {"subject": scenario.name, "true_rate_per_min": scenario.subject.breathing.rate_bpm, **levels}
+    levels = _levels(chest_displacement_mm(rec.config, rec.frames), fs)
+    breathing = scenario.subject.breathing
+    return {
+        "subject": scenario.name,
+        "true_rate_per_min": breathing.rate_bpm,
+        "drawn_breath_interval_cv": breathing.rate_variability,
+        **levels,
+    }
 
 
 def run(
@@ -201,6 +225,10 @@ def run(
             }
         )
     in_band = [c for c in comparison if c["harmonic"] >= 4]
+    spread = {
+        name: _cv_summary([row["breath_interval_cv"] for row in rows])
+        for name, rows in (("real", real), ("slowtime", stretches), ("sim", sim))
+    }
     return {
         "benchmark": "breath-harmonics",
         "simulated": "the sim rows only",
@@ -219,13 +247,29 @@ def run(
         # Positive: the simulated breaths are richer in them than the real person's.
         "sim_minus_real_db_k4_up": float(np.mean([c["sim_minus_real_db"] for c in in_band])),
         "sim_minus_slowtime_db_k4_up": float(np.mean([c["sim_minus_slowtime_db"] for c in in_band])),
-        "markdown": markdown(comparison),
+        # how even the breaths are, the same way in all three (our breathing branch's peaks per stretch)
+        "breath_interval_cv": spread,
+        "markdown": markdown(comparison, spread),
         "seconds": round(time.monotonic() - started, 1),
     }
 
 
-def markdown(comparison: list[dict[str, Any]]) -> str:
-    """One row per harmonic: each real recording's median (and range) beside the simulated 10/50/90 %."""
+def _cv_summary(values: list[float | None]) -> dict[str, float | int | None]:
+    """Min, median and max of the breath-interval spreads that could be measured, and how many."""
+    got = np.array([v for v in values if v is not None], dtype=np.float64)
+    if not got.size:
+        return {"n": 0, "min": None, "median": None, "max": None}
+    return {
+        "n": int(got.size),
+        "min": float(got.min()),
+        "median": float(np.median(got)),
+        "max": float(got.max()),
+    }
+
+
+def markdown(comparison: list[dict[str, Any]], spread: dict[str, dict[str, Any]] | None = None) -> str:
+    """One row per harmonic: each real recording's median (and range) beside the simulated 10/50/90 %;
+    with ``spread``, a last row of the breath intervals' spread (median, min..max) [%]."""
     lines = [
         "| harmonic | Infineon, median (min..max over rx) [dB] | slow-time br1, median (min..max over "
         "stretches) [dB] | simulated p10 / median / p90 [dB] | sim - Infineon / sim - br1 [dB] |",
@@ -237,6 +281,17 @@ def markdown(comparison: list[dict[str, Any]]) -> str:
             f"{c['slowtime_median_db']:.0f} ({c['slowtime_min_db']:.0f}..{c['slowtime_max_db']:.0f}) | "
             f"{c['sim_p10_db']:.0f} / {c['sim_median_db']:.0f} / {c['sim_p90_db']:.0f} | "
             f"{c['sim_minus_real_db']:+.0f} / {c['sim_minus_slowtime_db']:+.0f} |"
+        )
+    if spread is not None:
+
+        def pct(c: dict[str, Any]) -> str:
+            if not c["n"]:
+                return "-"
+            return f"{100 * c['median']:.0f} ({100 * c['min']:.0f}..{100 * c['max']:.0f})"
+
+        lines.append(
+            f"| breath interval CV [%] | {pct(spread['real'])} | {pct(spread['slowtime'])} | "
+            f"{pct(spread['sim'])} (median (min..max)) | |"
         )
     return "\n".join(lines)
 

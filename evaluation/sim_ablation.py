@@ -65,6 +65,11 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
         {"subject.heart.second_harmonic_db": -25.0},
     ),
     "quiet body": ("no random movements, no postural sway", _QUIET_BODY),
+    "breath variability of Tobin 1988": (
+        "breath intervals CV 0.21, breath depths CV 0.33: the means Tobin et al. measured at rest (65 "
+        "subjects), where the simulator draws 0.05-0.12 and 0.1 (docs/simulator.md)",
+        {"subject.breathing.rate_variability": 0.21, "subject.breathing.depth_variability": 0.33},
+    ),
     "no arms": ("the upper arms removed as scatterers", {"subject.arms": False}),
     "SNR 30 dB": ("chest-bin SNR at 1 m raised from 20 to 30 dB", {"radar.snr_db": 30.0}),
     "heart only": (

@@ -90,3 +90,30 @@ def test_the_simulated_breaths_carry_heart_band_harmonics_like_the_real_person()
     for k in (4, 5, 6):
         assert abs(by_k[k]["sim_minus_slowtime_db"]) <= 10.0, by_k[k]
     assert result["seeds"]["set"] == "development"
+    # how even the breaths are, measured alike on all three: the person's and br1's within a few
+    # percent to tens of percent, the simulated ones a spread of their own (docs/simulator.md)
+    spread = result["breath_interval_cv"]
+    assert spread["real"]["n"] == 3 and 0.02 < spread["real"]["median"] < 0.3
+    assert spread["slowtime"]["n"] >= 3 and spread["sim"]["n"] >= 2
+    assert "| breath interval CV [%] |" in result["markdown"]
+
+
+def test_the_breath_interval_spread_is_that_of_the_breaths() -> None:
+    fs = 20.0
+
+    def chest(intervals_s: np.ndarray) -> np.ndarray:
+        # one raised-cosine-like breath per interval, 4 mm deep, phase continuous across breaths
+        edges = np.concatenate(([0.0], np.cumsum(intervals_s)))
+        t = np.arange(round(edges[-1] * fs)) / fs
+        phase = np.interp(t, edges, np.arange(edges.size))
+        return 2.0 * (1.0 - np.cos(2 * np.pi * phase))
+
+    even = chest(np.full(6, 4.0))
+    uneven_intervals = 4.0 * np.array([1.0, 0.8, 1.2, 0.85, 1.15, 1.0])
+    uneven = chest(uneven_intervals)
+    assert bh.breath_interval_cv(even, fs) < 0.02
+    got = bh.breath_interval_cv(uneven, fs)
+    # each breath peaks half way through its interval: peak to peak is the mean of two neighbours
+    between = (uneven_intervals[:-1] + uneven_intervals[1:]) / 2.0
+    assert got is not None and got == pytest.approx(between.std() / between.mean(), abs=0.04)
+    assert bh.breath_interval_cv(chest(np.full(2, 4.0)), fs) is None  # fewer than three intervals
