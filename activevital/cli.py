@@ -19,8 +19,10 @@ import argparse
 import contextlib
 import faulthandler
 import importlib
+import itertools
 import json
 import logging
+import math
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -50,12 +52,32 @@ class _LazySubParsers(argparse._SubParsersAction):
 
 
 class Parser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` with lazy subcommands, no abbreviated options and one-line errors."""
+    """An ``ArgumentParser`` with lazy subcommands, no abbreviated options and one-line errors.
+
+    ``intermixed`` (set on a subcommand with two optional positionals, e.g. ``export vitals [FILE]``)
+    parses its positionals wherever they stand among the options: plain argparse gives every
+    positional its value from the first run of positionals, so ``export vitals --csv ... FILE`` would
+    leave ``FILE`` unrecognised.
+    """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         kwargs.setdefault("allow_abbrev", False)  # generated flags share prefixes (--duration, --duration-s)
         super().__init__(*args, **kwargs)
         self.register("action", "parsers", _LazySubParsers)
+        self.intermixed = False
+        self._intermixing = False
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        """As argparse's, or :meth:`parse_known_intermixed_args` for an ``intermixed`` parser."""
+        if not self.intermixed or self._intermixing:
+            return super().parse_known_args(args, namespace)
+        self._intermixing = True  # the intermixed parse calls parse_known_args itself (Python 3.11)
+        try:
+            return self.parse_known_intermixed_args(args, namespace)
+        finally:
+            self._intermixing = False
 
     def error(self, message: str) -> Any:  # type: ignore[override]
         """One ``activevital: error:`` line naming the subcommand, and exit code 2."""
@@ -229,6 +251,11 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
         reference_invert=a.reference_invert or None,
         windows=a.windows,
     )
+    if report.get("references_ignored"):
+        print(
+            f"activevital: warning: evaluate: --reference not used: {report['references_ignored']}",
+            file=sys.stderr,
+        )
     if a.json:
         print(json.dumps(report))
     else:
@@ -263,7 +290,13 @@ def _cmd_export(a: argparse.Namespace) -> int:
             raise ConfigError("export: either `export vitals ...` or `export --foxglove IN OUT`, not both")
         from activevital.services.viewer.export import export_foxglove
 
-        result = export_foxglove(Path(a.foxglove[0]), Path(a.foxglove[1]), overwrite=a.force)
+        source, target = Path(a.foxglove[0]), Path(a.foxglove[1])
+        if target.is_dir():  # refused before the export runs, not at its final rename
+            raise ConfigError(
+                f"export --foxglove: {target} is a directory; name the file to write, e.g. "
+                f"{target / (source.stem + '.foxglove.mcap')}"
+            )
+        result = export_foxglove(source, target, overwrite=a.force)
         print(json.dumps(result) if a.json else f"wrote {result['output']}: {result['topics']}")
         return 0
     if a.what != "vitals":
@@ -339,8 +372,17 @@ def _cmd_info(a: argparse.Namespace) -> int:
 
 
 def _cmd_recover(a: argparse.Namespace) -> int:
+    from activevital.common.errors import ConfigError, RecordingError
     from activevital.tools import recover_recording
 
+    if a.recording.is_dir():
+        raise RecordingError(f"{a.recording}: is a directory, not a recording (give an MCAP file)")
+    # the default output recover_recording writes to
+    target = a.output or a.recording.with_name(a.recording.stem + ".recovered.mcap")
+    if target.is_dir():
+        raise ConfigError(f"recover: {target} is a directory; name the file to write with -o")
+    if target.exists() and not a.force and target.resolve() != a.recording.resolve():
+        raise ConfigError(f"recover: {target} exists; remove it or pass --force")
     return recover_recording(a.recording, a.output)
 
 
@@ -354,6 +396,17 @@ def _bus_settings(a: argparse.Namespace):
     from activevital.common.settings import build_settings, settings_values
 
     return build_settings(_bus_only_model(), "client", a.config, settings_values(a)).bus
+
+
+def _seconds(text: str) -> float:
+    """An argparse type: a positive, finite number of seconds (a wait of 0, NaN or inf s makes no sense)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive, finite number of seconds")
+    return value
 
 
 # --------------------------------------------------------------------------------------------------
@@ -378,11 +431,15 @@ def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
         settings: Sequence[str] = (),
         skip: Sequence[str] = (),
         aliases: dict[str, list[str]] | None = None,
+        intermixed: bool = False,
     ) -> argparse.ArgumentParser:
         """A subcommand; ``settings`` names its pydantic models (``module:Class``), whose every field
-        becomes a flag (``skip``: fields given hand-written arguments; ``aliases``: short names)."""
+        becomes a flag (``skip``: fields given hand-written arguments; ``aliases``: short names;
+        ``intermixed``: positionals anywhere among the options, see :class:`Parser`)."""
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(handler=handler)
+        if isinstance(p, Parser):
+            p.intermixed = intermixed
         if bus or settings:
             p.add_argument(
                 "--config", type=Path, help="settings file (JSON or TOML), same nesting as the settings"
@@ -533,7 +590,9 @@ def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
         type=Path,
         action="append",
         help="reference CSV (ECG, PPG, respiration belt, or time [s] + HR or BR); repeatable, e.g. one "
-        "ECG and one belt; kind, rate and column from a JSON sidecar FILE.json or the options below",
+        "ECG and one belt; kind, rate and column from a JSON sidecar FILE.json or the options below; a "
+        "simulated recording is scored by its sim/truth instead (the references are still read and "
+        "checked, and the report says references_ignored)",
     )
     p.add_argument(
         "--reference-kind",
@@ -553,7 +612,11 @@ def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
         action="store_true",
         help="negate an ECG/PPG/resp waveform before peak detection (a belt that slackens on inhalation)",
     )
-    p.add_argument("--window", type=float, help="analysis window [s] (default 20; whole record if shorter)")
+    p.add_argument(
+        "--window",
+        type=float,
+        help="analysis window [s] (default 20, at least 2; the whole record if shorter, which needs 10 s)",
+    )
     p.add_argument(
         "--windows",
         action="store_true",
@@ -566,19 +629,25 @@ def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
     p.add_argument("what", choices=["vitals"])
     p.add_argument("--history", type=float, help="the estimates of the last S seconds")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--timeout", type=float, default=3.0)
+    p.add_argument("--timeout", type=_seconds, default=3.0, help="replies [s] (the router: at least 3 s)")
 
-    p = add("alarms", _cmd_alarms, "list the vitals alarms, or acknowledge one (alarms ack ID)")
+    p = add(
+        "alarms",
+        _cmd_alarms,
+        "list the vitals alarms, or acknowledge one (alarms ack ID)",
+        intermixed=True,
+    )
     p.add_argument("action", nargs="?", choices=["list", "ack"], default="list")
     p.add_argument("alarm_id", nargs="?", help="ack: the alarm's id (alarms list shows it)")
     p.add_argument("--time", help="list: every alarm of a range, e.g. '[now(-24h)..]' (default: open ones)")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--timeout", type=float, default=3.0)
+    p.add_argument("--timeout", type=_seconds, default=3.0, help="replies [s] (the router: at least 3 s)")
 
     p = add(
         "export",
         _cmd_export,
         "export vitals (history or a recording) as CSV or EDF+, or a recording for Foxglove (--foxglove IN OUT)",
+        intermixed=True,
     )
     p.add_argument("what", nargs="?", choices=["vitals"], help="vitals: estimates as CSV or EDF+")
     p.add_argument("source", nargs="?", type=Path, help="an MCAP recording (default: the live history)")
@@ -590,7 +659,7 @@ def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
         "--edf", action="store_true", help="EDF+: HR, BR, breath intervals; alarms as annotations"
     )
     p.add_argument("-o", "--output", type=Path, help="vitals: file to write (required)")
-    p.add_argument("--timeout", type=float, default=10.0, help="history queries [s]")
+    p.add_argument("--timeout", type=_seconds, default=10.0, help="history queries [s]")
     p.add_argument(
         "--foxglove",
         nargs=2,
@@ -609,7 +678,7 @@ def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
 
     p = add("status", _cmd_status, "list the live services and their status")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--timeout", type=float, default=2.0)
+    p.add_argument("--timeout", type=_seconds, default=2.0, help="replies [s] (the router: at least 3 s)")
 
     p = add("doctor", _cmd_doctor, "check a deployment: router, services, stream rates, clocks")
     p.add_argument(
@@ -618,9 +687,14 @@ def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
         help="comma-separated services that must be alive",
     )
     p.add_argument("--json", action="store_true")
-    p.add_argument("--timeout", type=float, default=5.0, help="seconds to watch the streams")
     p.add_argument(
-        "--max-clock-skew", type=float, default=0.05, help="allowed clock difference between computers [s]"
+        "--timeout",
+        type=_seconds,
+        default=5.0,
+        help="seconds to watch the streams (the router: at least 3 s)",
+    )
+    p.add_argument(
+        "--max-clock-skew", type=_seconds, default=0.05, help="allowed clock difference between computers [s]"
     )
 
     p = add("import", _cmd_import, "convert a real radar capture to an MCAP recording", bus=False)
@@ -659,6 +733,7 @@ def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
     )
     p.add_argument("recording", type=Path)
     p.add_argument("-o", "--output", type=Path, help="default: RECORDING.recovered.mcap")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output")
 
     p = add(
         "bench", _cmd_bench, "benchmarks (simulated, seeded) printing JSON; `bench NAME --help`", bus=False
@@ -685,7 +760,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         die_with_parent()
     parser = build_parser()
-    args, unknown = parser.parse_known_args(argv)
+    given = list(sys.argv[1:] if argv is None else argv)
+    # an unknown option before the subcommand: name it, not the subcommand argparse then misses
+    leading = list(itertools.takewhile(lambda arg: arg.startswith("-"), given))
+    if any(arg not in ("-h", "--help") for arg in leading):
+        unknown_leading = " ".join(arg for arg in leading if arg not in ("-h", "--help"))
+        parser.error(f"unrecognized arguments: {unknown_leading}")
+    args, unknown = parser.parse_known_args(given)
     if unknown:
         # A subcommand's parser hands unknown options up; name the subcommand that refused them.
         prog = " ".join(["activevital", args.command, *filter(None, [getattr(args, "benchmark", None)])])

@@ -18,14 +18,15 @@ Four checks, in the order a robot owner would fix things:
 from __future__ import annotations
 
 import json
+import math
 import statistics
 import threading
 import time
 from dataclasses import dataclass, field
 
 from activevital.common import codec
-from activevital.common.bus import BusSettings, open_session
-from activevital.common.errors import ActiveVitalError
+from activevital.common.bus import BusSettings, connect_timeout, open_session
+from activevital.common.errors import ActiveVitalError, ConfigError
 from activevital.common.keys import Stream, liveliness_key, status_key, stream_of
 from activevital.common.messages import Message, SimClock, Status
 
@@ -80,8 +81,9 @@ def _unit(service: str) -> str:
 
 
 def _open(bus: BusSettings, timeout_s: float):
-    """A session that gives up after ``timeout_s`` instead of retrying the router forever."""
-    return open_session(bus, connect_timeout_s=timeout_s)
+    """A session that gives up after ``timeout_s`` (at least 3 s, as the other one-shot commands)
+    instead of retrying the router forever."""
+    return open_session(bus, connect_timeout_s=connect_timeout(timeout_s))
 
 
 def _alive(zsession, bus: BusSettings, timeout_s: float) -> set[str]:
@@ -296,8 +298,9 @@ def run_doctor(
     max_clock_skew_s
         [s] largest allowed difference between this computer's clock and a service host's clock.
     """
-    if timeout_s <= 0 or max_clock_skew_s <= 0:
-        raise ValueError("timeout and max clock skew must be positive")
+    for flag, value in (("--timeout", timeout_s), ("--max-clock-skew", max_clock_skew_s)):
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"doctor: {flag} {value!r}: expected a positive, finite number of seconds")
     report: dict = {"robot_id": bus.robot_id, "endpoints": bus.connect or bus.listen}
     problems: list[str] = []
     notes: list[str] = []

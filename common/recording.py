@@ -234,6 +234,8 @@ def _open_reader(path: Path, any_profile: bool = False):
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a directory, not a recording (give an MCAP file)")
     if not path.is_file():
         raise RecordingError(f"{path}: recording not found")
     f = open(path, "rb")  # noqa: SIM115 - closed by the caller's generator
@@ -360,6 +362,15 @@ def check_schemas(path: str | Path, channels: dict[str, dict[str, Any]]) -> None
             )
 
 
+def _damage(exc: BaseException) -> str:
+    """What a reader's exception says about a damaged file, in words (mcap's EndOfFile has none)."""
+    from mcap.exceptions import EndOfFile
+
+    if isinstance(exc, EndOfFile | EOFError) or not str(exc):
+        return "cut short: it ends before its summary and footer, as a killed recorder's file does"
+    return str(exc)
+
+
 def key_statistics(path: str | Path, progress: bool = False) -> dict[str, Any]:
     """Per key: type, encoding, message count, payload bytes, rate and time span of any MCAP file.
 
@@ -372,7 +383,8 @@ def key_statistics(path: str | Path, progress: bool = False) -> dict[str, Any]:
         ``path``, ``profile``, ``file_bytes`` [B], ``messages``, ``start_ns`` / ``end_ns`` [ns, log time],
         ``duration_s`` [s], ``file_bytes_per_s`` [B/s], and ``keys``: per topic ``schema``,
         ``schema_encoding``, ``message_encoding``, ``messages``, ``payload_bytes`` [B],
-        ``payload_bytes_per_s`` [B/s], ``rate_hz`` [Hz] and ``first_ns`` / ``last_ns`` [ns].
+        ``payload_bytes_per_s`` [B/s], ``rate_hz`` [Hz] and ``first_ns`` / ``last_ns`` [ns]; and
+        ``damaged`` (why) when the file is cut short or torn, counted up to there.
     """
     from mcap.exceptions import McapError
     from mcap.reader import NonSeekingReader
@@ -412,10 +424,13 @@ def key_statistics(path: str | Path, progress: bool = False) -> dict[str, Any]:
                     bar.update(f.tell() - last_pos)
                     last_pos = f.tell()
         except (McapError, ValueError, EOFError, OSError, struct.error) as exc:
+            reason = _damage(exc)
             if not keys:
-                raise RecordingError(f"{p}: recording is damaged ({exc})") from None
+                raise RecordingError(
+                    f"{p}: recording is damaged ({reason}); try `activevital recover {p}`"
+                ) from None
             # a torn tail (recorder killed): report what was complete, and say so
-            keys.setdefault("", {})["damaged"] = str(exc)
+            keys.setdefault("", {})["damaged"] = reason
     finally:
         if bar is not None:
             bar.close()

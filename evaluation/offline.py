@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from activevital.common.errors import DecodeError, RecordingError
+from activevital.common.errors import ConfigError, DecodeError, RecordingError
 from activevital.common.keys import stream_of
 from activevital.common.messages import (
     ArmState,
@@ -33,6 +33,8 @@ from activevital.common.messages import (
 from activevital.common.recording import read_recording
 
 D_REF_DEFAULT_M = 0.8
+# what evaluate's report says when it scores a simulated recording given --reference files
+REFERENCES_IGNORED = "the recording holds sim/truth, which scores it"
 
 
 @dataclass
@@ -109,18 +111,45 @@ def radar_span_ns(run: Run) -> tuple[int, int]:
     return first.header.stamp_ns, end
 
 
-def recompute(run: Run, algorithm: str | None = None, window_s: float | None = None) -> list[VitalsEstimate]:
-    """The estimates the vitals service would publish for this recording."""
-    from activevital.services.vitals.pipeline import VitalsPipeline, VitalsSettings
+def chain_settings(algorithm: str | None = None, window_s: float | None = None) -> Any:
+    """The :class:`~activevital.services.vitals.pipeline.VitalsSettings` of an offline run.
+
+    Raises :class:`ConfigError` for an unknown algorithm (the vitals service's own check) or a window
+    that is not a finite number of seconds at least the hop between windows (``hop_s``, 2 s).
+    """
+    from pydantic import ValidationError
+
+    from activevital.services.vitals.pipeline import VitalsSettings
 
     settings: dict[str, Any] = {}
     if algorithm is not None:
         settings["algorithm"] = algorithm
-    elif run.estimates:
-        settings["algorithm"] = run.estimates[0].algorithm
     if window_s is not None:
+        hop_s = VitalsSettings.model_fields["hop_s"].default
+        if not (math.isfinite(window_s) and window_s > 0):
+            raise ConfigError(f"window {window_s!r} s: expected a positive, finite number of seconds")
+        if window_s < hop_s:
+            raise ConfigError(
+                f"window {window_s!r} s: shorter than the {hop_s:g} s between windows; "
+                f"give at least {hop_s:g} s"
+            )
         settings["window_s"] = window_s
-    pipeline = VitalsPipeline(VitalsSettings(**settings))
+    try:
+        return VitalsSettings(**settings)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(x) for x in first["loc"]) or "settings"
+        raise ConfigError(f"{where}: {first['msg'].removeprefix('Value error, ')}") from None
+
+
+def recompute(run: Run, algorithm: str | None = None, window_s: float | None = None) -> list[VitalsEstimate]:
+    """The estimates the vitals service would publish for this recording (ConfigError for an unknown
+    ``algorithm`` or a bad ``window_s``, see :func:`chain_settings`)."""
+    from activevital.services.vitals.pipeline import VitalsPipeline
+
+    if algorithm is None and run.estimates:
+        algorithm = run.estimates[0].algorithm
+    pipeline = VitalsPipeline(chain_settings(algorithm, window_s))
     estimates: list[VitalsEstimate] = []
     configured = False
     for stream, message in run.order:
@@ -280,19 +309,39 @@ def evaluate_recording(
     respiration belt or labelled rates); ``reference_kind``, ``reference_fs``, ``reference_column``,
     ``reference_time_column``, ``reference_offset_s`` and ``reference_invert`` override what their
     sidecars say. Each must
-    cover the radar record. Recorded ``sim/truth`` takes precedence over references.
+    cover the radar record. Recorded ``sim/truth`` takes precedence over references: they are still
+    read (a missing or malformed one is an error), and the report says they were not used
+    (``references_ignored``).
+
+    Raises
+    ------
+    ConfigError
+        An unknown ``algorithm``, a ``window_s`` that is not a positive number of seconds, a record
+        too short for one window, or a bad reference.
     """
     from activevital.evaluation.protocol import estimates_only
     from activevital.evaluation.references import load_reference, score_references
 
+    try:  # a bad option is refused before the recording is read
+        settings = chain_settings(algorithm, window_s)
+    except ConfigError as exc:
+        raise ConfigError(f"evaluate: {exc}") from None
     run = load_run(path)
     first_ns, last_ns = radar_span_ns(run)
-    if window_s is None:
-        span = (last_ns - first_ns) / 1e9
-        if span < 20.0:
-            window_s = span  # a short real capture: one whole-record window
+    span = (last_ns - first_ns) / 1e9
+    if window_s is None and span < settings.window_s:
+        window_s = span  # a short real capture: one whole-record window
+    if (window_s is None or window_s >= span) and span < settings.min_flush_s:
+        # neither a window of the grid nor the whole-record window fits (pipeline.flush's minimum)
+        message = (
+            f"{path}: the radar record is {span:.2f} s long, too short to score as one window: that "
+            f"needs at least {settings.min_flush_s:g} s"
+        )
+        if span > settings.hop_s:
+            message += f" (or give --window S, {settings.hop_s:g} s or more but shorter than the record)"
+        raise ConfigError(message)
     references = []
-    if reference is not None and not run.truths:
+    if reference is not None:
         # read before the chain runs: a bad reference is an error in a second, not after a minute
         for item in [reference] if isinstance(reference, Path | str) else reference:
             references.append(
@@ -311,6 +360,8 @@ def evaluate_recording(
     report: dict[str, Any] = {"recording": str(path), "algorithm": chosen, "windows": len(estimates)}
     if run.truths:
         report.update(score_run(run, estimates))
+        if references:
+            report["references_ignored"] = REFERENCES_IGNORED
     elif references:
         report.update(score_references(estimates, references, first_ns / 1e9, last_ns / 1e9))
     else:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from activevital.common.recording import key_statistics
@@ -27,7 +28,9 @@ def format_info(stats: dict) -> str:
         f"messages:  {stats['messages']}",
     ]
     if stats.get("damaged"):
-        lines.append(f"damaged:   {stats['damaged']} (counted up to there; try `activevital recover`)")
+        lines.append(
+            f"damaged:   {stats['damaged']} (counted up to there; try `activevital recover {stats['path']}`)"
+        )
     width = max((len(k) for k in stats["keys"]), default=3)
     lines.append(
         f"{'key':<{width}}  {'type':<32} {'encoding':<16} {'count':>8} {'rate':>9} {'size':>10} {'size/s':>11}"
@@ -44,11 +47,21 @@ def format_info(stats: dict) -> str:
 
 
 def recording_info(paths: list[Path], as_json: bool = False) -> int:
-    """Print the statistics of every file (a table, or one JSON object per line with ``as_json``)."""
+    """Print the statistics of every file (a table, or one JSON object per line with ``as_json``).
+
+    A damaged file (cut short, torn) is counted up to the damage and said so (in the table, or on
+    stderr beside the JSON); the exit code stays 0, since what it holds was printed.
+    """
     for i, path in enumerate(paths):
         stats = key_statistics(path, progress=not as_json)
         if as_json:
             print(json.dumps(stats))
+            if stats.get("damaged"):
+                print(
+                    f"activevital: warning: info: {path}: damaged: {stats['damaged']}; "
+                    f"try `activevital recover {path}`",
+                    file=sys.stderr,
+                )
         else:
             if i:
                 print()

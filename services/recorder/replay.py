@@ -7,14 +7,17 @@ key so that a recording can be replayed beside a live robot.
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from activevital.common.bus import BusSettings
+from activevital.common.errors import ConfigError
 from activevital.common.keys import ROOT
-from activevital.common.recording import check_schemas, read_recording, summary
+from activevital.common.recording import MESSAGE_ENCODING, check_schemas, read_recording, summary
 from activevital.common.service import ServiceContext, run_service
 
 
@@ -42,10 +45,54 @@ class ReplaySettings(BaseModel):
         return None if value is None else check_key_expr(value)
 
 
+def check_range(settings: ReplaySettings) -> None:
+    """Refuse an ``end_s`` at or before ``start_s`` (ConfigError), before the recording is read."""
+    if settings.end_s is not None and settings.end_s <= settings.start_s:
+        what = "reversed" if settings.end_s < settings.start_s else "empty"
+        raise ConfigError(
+            f"replay: the range is {what}: --end {settings.end_s:g} s must come after --start "
+            f"{settings.start_s:g} s"
+        )
+
+
+def nothing_to_replay(settings: ReplaySettings, info: dict[str, Any]) -> str | None:
+    """Why ``settings`` select no message of the recording ``info`` (:func:`summary`), or None.
+
+    A ``keys`` filter that matches none of its keys, or a ``start_s`` past its end.
+    """
+    from activevital.common.keyexpr import key_matcher
+
+    playable = sorted(
+        topic
+        for topic, channel in info["channels"].items()
+        if channel["encoding"] == MESSAGE_ENCODING and channel["messages"]
+    )
+    if settings.keys is not None:
+        wanted = key_matcher(settings.keys)
+        if not any(wanted(topic) for topic in playable):
+            known = ", ".join(playable) or "none"
+            return f"--keys {settings.keys} matches none of the keys of {settings.input}: {known}"
+    span_s = (info["end_ns"] - info["start_ns"]) / 1e9
+    if playable and settings.start_s > span_s:
+        return (
+            f"--start {settings.start_s:g} s is past the end of {settings.input}, which spans {span_s:.3f} s"
+        )
+    return None
+
+
 def main(settings: ReplaySettings) -> int:
-    """Replay until the end (or forever with ``loop``), or SIGINT/SIGTERM."""
+    """Replay until the end (or forever with ``loop``), or SIGINT/SIGTERM.
+
+    A selection that holds no message (``keys`` matching no key, ``start_s`` past the end) is said on
+    stderr, and the replay ends at once with 0: there is nothing to publish.
+    """
+    check_range(settings)
     info = summary(settings.input)
     check_schemas(settings.input, info["channels"])
+    reason = nothing_to_replay(settings, info)
+    if reason is not None:
+        print(f"activevital: warning: replay: nothing to publish: {reason}", file=sys.stderr)
+        return 0
 
     def body(ctx: ServiceContext) -> None:
         import zenoh

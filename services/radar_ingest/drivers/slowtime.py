@@ -388,11 +388,23 @@ def _read_csv(
     return iq, times
 
 
+NPY_MAGIC = b"\x93NUMPY"
+
+
 def _read_npy(path: Path, columns: Sequence[str] | None) -> np.ndarray:
     try:
+        with open(path, "rb") as f:
+            magic = f.read(len(NPY_MAGIC))
+    except OSError as exc:
+        raise DriverError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if magic != NPY_MAGIC:
+        # np.load would take it for a pickle, or raise EOFError on an empty file
+        what = "an empty file" if not magic else "it does not start with NumPy's .npy magic"
+        raise DriverError(f"{path}: not a NumPy .npy file (format npy): {what}")
+    try:
         array = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise DriverError(f"{path}: not a readable .npy array ({exc})") from None
+    except (OSError, ValueError, EOFError) as exc:
+        raise DriverError(f"{path}: not a readable NumPy .npy file (format npy): {exc}") from None
     if np.iscomplexobj(array) and array.ndim == 1:
         return array.astype(np.complex128)
     if array.ndim == 2 and array.dtype.kind in "iuf":
@@ -408,16 +420,32 @@ def _read_npy(path: Path, columns: Sequence[str] | None) -> np.ndarray:
 
 def load_mat(path: Path) -> dict[str, Any]:
     """The variables of a MATLAB v4-v7 file (scipy), or DriverError (v7.3 HDF5 files name the fix)."""
-    import scipy.io
+    import struct
+    import zlib
 
+    import scipy.io
+    from scipy.io.matlab import MatReadError
+
+    # scipy's reader fails on a short or foreign file with whichever error its parse hits first
+    unreadable = (
+        OSError,
+        ValueError,
+        TypeError,
+        IndexError,
+        EOFError,
+        MatReadError,
+        struct.error,
+        zlib.error,
+    )
     try:
         return scipy.io.loadmat(path)
     except NotImplementedError:
         raise DriverError(
             f"{path}: a MATLAB v7.3 (HDF5) file; save it as v7 (save(..., '-v7')) to import it"
         ) from None
-    except (OSError, ValueError, TypeError) as exc:
-        raise DriverError(f"{path}: not a readable MATLAB file ({exc})") from None
+    except unreadable as exc:
+        reason = str(exc) or type(exc).__name__
+        raise DriverError(f"{path}: not a readable MATLAB .mat file (format mat): {reason}") from None
 
 
 def mat_vector(path: Path, variables: dict[str, Any], name: str) -> np.ndarray:
