@@ -101,6 +101,12 @@ def run_demo(options: DemoOptions) -> int:
     lockstep = lockstep_on(options)
     if lockstep and not 0 < options.lockstep_step_s <= 1:
         raise ConfigError("--lockstep-step must be in (0, 1] s")
+    from activevital.services.vitals import algorithms
+
+    if options.algorithm not in algorithms.names():  # before any process starts or file is written
+        raise ConfigError(
+            f"--algorithm {options.algorithm!r}: unknown; choose one of {', '.join(algorithms.names())}"
+        )
     # Sensor-time latency bounds scale with the speed in real time (the same wall latency is older in
     # sensor time); in lock-step no latency depends on the machine, so they are the 1x values.
     scale = 1.0 if lockstep else max(1.0, options.speed)

@@ -268,3 +268,14 @@ def test_recover_refuses_an_existing_output_unless_forced(files, tmp_path: Path)
     forced = _cli("recover", files["truncated"], "-o", target, "--force")
     assert forced.returncode == 0, forced.stderr
     assert json.loads(forced.stdout)["messages_kept"] > 0 and target.read_bytes() != b"keep me"
+
+
+def test_a_demo_with_an_unknown_algorithm_is_refused_before_it_starts_anything(tmp_path: Path) -> None:
+    record = tmp_path / "demo.mcap"
+    out = _cli("demo", "--algorithm", "bogus", "--duration", "5", "--record", record)
+    assert out.returncode == 2, out
+    assert out.stderr.strip().splitlines() == [
+        "activevital: error: --algorithm 'bogus': unknown; choose one of "
+        "activevital, activevital-paper, second-order-de, bandpass, scattering-model, ti"
+    ]
+    assert out.stdout == "" and not record.exists()  # no banner, no recording, no process
