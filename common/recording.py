@@ -399,7 +399,9 @@ def key_statistics(path: str | Path, progress: bool = False) -> dict[str, Any]:
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=size, unit="B", unit_scale=True, desc=p.name, file=sys.stderr, leave=False)
+        bar = tqdm(
+            total=size, unit="B", unit_scale=True, desc=p.name, file=sys.stderr, leave=False, disable=None
+        )
     try:
         reader = NonSeekingReader(f, validate_crcs=False)
         last_pos = 0

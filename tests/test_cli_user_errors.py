@@ -279,3 +279,11 @@ def test_a_demo_with_an_unknown_algorithm_is_refused_before_it_starts_anything(t
         "activevital, activevital-paper, second-order-de, bandpass, scattering-model, ti"
     ]
     assert out.stdout == "" and not record.exists()  # no banner, no recording, no process
+
+
+def test_progress_bars_stay_off_a_log(files: dict[str, Path], tmp_path: Path) -> None:
+    """stderr that is not a terminal (a log, CI, systemd) gets no progress bar: only what went wrong."""
+    info = _cli("info", files["long"])
+    exported = _cli("export", "--foxglove", files["long"], tmp_path / "out.mcap")
+    assert info.returncode == exported.returncode == 0, (info, exported)
+    assert info.stderr == "" and exported.stderr == "", (info.stderr, exported.stderr)

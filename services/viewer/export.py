@@ -51,7 +51,9 @@ def export_foxglove(
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=info["messages"], unit="msg", desc=f"export {source.name}", file=sys.stderr)
+        bar = tqdm(
+            total=info["messages"], unit="msg", desc=f"export {source.name}", file=sys.stderr, disable=None
+        )
     try:
         try:
             writer = foxglove.open_mcap(partial, allow_overwrite=True, context=context)
