@@ -383,8 +383,11 @@ def key_statistics(path: str | Path, progress: bool = False) -> dict[str, Any]:
         ``path``, ``profile``, ``file_bytes`` [B], ``messages``, ``start_ns`` / ``end_ns`` [ns, log time],
         ``duration_s`` [s], ``file_bytes_per_s`` [B/s], and ``keys``: per topic ``schema``,
         ``schema_encoding``, ``message_encoding``, ``messages``, ``payload_bytes`` [B],
-        ``payload_bytes_per_s`` [B/s], ``rate_hz`` [Hz] and ``first_ns`` / ``last_ns`` [ns]; and
-        ``damaged`` (why) when the file is cut short or torn, counted up to there.
+        ``payload_bytes_per_s`` [B/s], ``rate_hz`` [Hz] and ``first_ns`` / ``last_ns`` [ns]; the same
+        by sensor time (each message's ``publish_time``, its ``header.stamp_ns``, which a lock-step or
+        faster-than-real-time run advances at its own pace): ``sensor_start_ns`` / ``sensor_end_ns``,
+        ``sensor_duration_s`` and per key ``sensor_rate_hz``; and ``damaged`` (why) when the file is
+        cut short or torn, counted up to there.
     """
     from mcap.exceptions import McapError
     from mcap.reader import NonSeekingReader
@@ -417,11 +420,15 @@ def key_statistics(path: str | Path, progress: bool = False) -> dict[str, Any]:
                         "payload_bytes": 0,
                         "first_ns": record.log_time,
                         "last_ns": record.log_time,
+                        "sensor_first_ns": record.publish_time,
+                        "sensor_last_ns": record.publish_time,
                     }
                 k["messages"] += 1
                 k["payload_bytes"] += len(record.data)
                 k["first_ns"] = min(k["first_ns"], record.log_time)
                 k["last_ns"] = max(k["last_ns"], record.log_time)
+                k["sensor_first_ns"] = min(k["sensor_first_ns"], record.publish_time)
+                k["sensor_last_ns"] = max(k["sensor_last_ns"], record.publish_time)
                 if bar is not None and f.tell() != last_pos:
                     bar.update(f.tell() - last_pos)
                     last_pos = f.tell()
@@ -441,9 +448,16 @@ def key_statistics(path: str | Path, progress: bool = False) -> dict[str, Any]:
     start = min((k["first_ns"] for k in keys.values()), default=0)
     end = max((k["last_ns"] for k in keys.values()), default=0)
     duration = (end - start) / 1e9
+    sensor_start = min((k["sensor_first_ns"] for k in keys.values()), default=0)
+    sensor_end = max((k["sensor_last_ns"] for k in keys.values()), default=0)
+
+    def rate(first_ns: int, last_ns: int, count: int) -> float | None:
+        span = (last_ns - first_ns) / 1e9
+        return round((count - 1) / span, 3) if span > 0 and count > 1 else None
+
     for k in keys.values():
-        span = (k["last_ns"] - k["first_ns"]) / 1e9
-        k["rate_hz"] = round((k["messages"] - 1) / span, 3) if span > 0 and k["messages"] > 1 else None
+        k["rate_hz"] = rate(k["first_ns"], k["last_ns"], k["messages"])
+        k["sensor_rate_hz"] = rate(k.pop("sensor_first_ns"), k.pop("sensor_last_ns"), k["messages"])
         k["payload_bytes_per_s"] = round(k["payload_bytes"] / duration, 1) if duration > 0 else None
     out: dict[str, Any] = {
         "path": str(p),
@@ -453,6 +467,9 @@ def key_statistics(path: str | Path, progress: bool = False) -> dict[str, Any]:
         "start_ns": start,
         "end_ns": end,
         "duration_s": round(duration, 3),
+        "sensor_start_ns": sensor_start,
+        "sensor_end_ns": sensor_end,
+        "sensor_duration_s": round((sensor_end - sensor_start) / 1e9, 3),
         "file_bytes_per_s": round(size / duration, 1) if duration > 0 else None,
         "keys": dict(sorted(keys.items())),
     }

@@ -218,6 +218,32 @@ def test_info_counts_rates_and_sizes_per_key(tmp_path: Path) -> None:
     assert stats["file_bytes"] == path.stat().st_size
 
 
+def test_info_tells_recorded_time_from_sensor_time(tmp_path: Path) -> None:
+    """A lock-step demo records 25 s of sensor time in fewer seconds of wall clock: info says both."""
+    from activevital.common.recording import RecordingWriter, key_statistics
+
+    _, frame = _config_and_frame()
+    path = tmp_path / "fast.mcap"
+    with RecordingWriter(path) as writer:
+        for i in range(41):  # 20 Hz in sensor time for 2 s, recorded in 1 s
+            stamped = frame.model_copy(
+                update={
+                    "header": frame.header.model_copy(update={"stamp_ns": 3_000_000_000 + i * 50_000_000})
+                }
+            )
+            writer.write_message(key("r", "radar/frames"), stamped, log_time_ns=i * 25_000_000)
+    stats = key_statistics(path)
+    frames = stats["keys"][key("r", "radar/frames")]
+    assert frames["rate_hz"] == 40.0 and frames["sensor_rate_hz"] == 20.0
+    assert stats["duration_s"] == 1.0 and stats["sensor_duration_s"] == 2.0
+    assert stats["sensor_start_ns"] == 3_000_000_000 and stats["sensor_end_ns"] == 5_000_000_000
+    table = subprocess.run(
+        [sys.executable, "-m", "activevital.cli", "info", str(path)], capture_output=True, text=True, cwd=REPO
+    ).stdout
+    assert "1.000 s recorded; sensor time 3.000 .. 5.000 s (2.000 s)" in table
+    assert "40.00 Hz  20.00 Hz" in table
+
+
 def test_info_on_a_bad_file_is_one_error_line(tmp_path: Path) -> None:
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"not an mcap file")

@@ -24,7 +24,8 @@ def format_info(stats: dict) -> str:
         f"profile:   {stats['profile'] or '-'}",
         f"size:      {_size(stats['file_bytes'])}"
         + (f"  ({_size(stats['file_bytes_per_s'])}/s)" if stats["file_bytes_per_s"] else ""),
-        f"duration:  {stats['duration_s']:.3f} s",
+        f"duration:  {stats['duration_s']:.3f} s recorded; sensor time {stats['sensor_start_ns'] / 1e9:.3f} .. "
+        f"{stats['sensor_end_ns'] / 1e9:.3f} s ({stats['sensor_duration_s']:.3f} s)",
         f"messages:  {stats['messages']}",
     ]
     if stats.get("damaged"):
@@ -33,16 +34,22 @@ def format_info(stats: dict) -> str:
         )
     width = max((len(k) for k in stats["keys"]), default=3)
     lines.append(
-        f"{'key':<{width}}  {'type':<32} {'encoding':<16} {'count':>8} {'rate':>9} {'size':>10} {'size/s':>11}"
+        f"{'key':<{width}}  {'type':<32} {'encoding':<16} {'count':>8} {'rate':>9} {'sensor':>9} {'size':>10} "
+        f"{'size/s':>11}"
     )
     for topic, k in stats["keys"].items():
         rate = f"{k['rate_hz']:.2f} Hz" if k["rate_hz"] is not None else "-"
+        sensor = f"{k['sensor_rate_hz']:.2f} Hz" if k.get("sensor_rate_hz") is not None else "-"
         per_s = f"{_size(k['payload_bytes_per_s'])}/s" if k["payload_bytes_per_s"] is not None else "-"
         lines.append(
             f"{topic:<{width}}  {k['schema'] or '-':<32} {k['message_encoding']:<16} {k['messages']:>8} "
-            f"{rate:>9} {_size(k['payload_bytes']):>10} {per_s:>11}"
+            f"{rate:>9} {sensor:>9} {_size(k['payload_bytes']):>10} {per_s:>11}"
         )
-    lines.append("size per key: payload bytes before the file's chunk compression")
+    lines.append(
+        "rate: as recorded (log time); sensor: by the messages' own stamps, which a lock-step or faster "
+        "than real time run advances at its own pace; size per key: payload bytes before the file's chunk "
+        "compression"
+    )
     return "\n".join(lines)
 
 

@@ -31,8 +31,15 @@ class ReplaySettings(BaseModel):
     rate: float = Field(default=1.0, gt=0, le=1000, description="[-] speed factor (2 = twice as fast)")
     loop: bool = Field(default=False, description="[-] start again at the end")
     keys: str | None = Field(default=None, description="[-] key expression of the keys to replay")
-    start_s: float = Field(default=0.0, ge=0, description="[s] offset into the recording to start at")
-    end_s: float | None = Field(default=None, gt=0, description="[s] offset into the recording to stop at")
+    start_s: float = Field(
+        default=0.0,
+        ge=0,
+        description="[s] offset into the recording to start at, as recorded (log time, which replay paces "
+        "by; `activevital info` shows it beside sensor time)",
+    )
+    end_s: float | None = Field(
+        default=None, gt=0, description="[s] offset into the recording to stop at, as recorded (log time)"
+    )
     remap_robot_id: bool = Field(
         default=True, description="[-] publish under bus.robot_id instead of the recorded robot"
     )
