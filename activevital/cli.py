@@ -250,6 +250,7 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
         reference_offset_s=a.reference_offset,
         reference_invert=a.reference_invert or None,
         windows=a.windows,
+        plot=a.plot,
     )
     if report.get("references_ignored"):
         print(
@@ -622,6 +623,12 @@ def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
         action="store_true",
         help="also list every window: BR, HR, its quality and whether the gate trusted it, HR / BR, the "
         "breath intervals' spread, flags (JSON: per_window)",
+    )
+    p.add_argument(
+        "--plot",
+        type=Path,
+        metavar="PNG",
+        help="draw every window's HR (trusted ones filled) and BR over time into this PNG (needs matplotlib)",
     )
     p.add_argument("--json", action="store_true")
 

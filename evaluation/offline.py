@@ -300,10 +300,12 @@ def evaluate_recording(
     reference_offset_s: float | None = None,
     reference_invert: bool | None = None,
     windows: bool = False,
+    plot: Path | None = None,
 ) -> dict[str, Any]:
     """Recompute the vitals of a recording and score them (truth, references, or estimates alone).
 
-    ``windows`` adds ``per_window``, one row per window (:func:`~.protocol.window_rows`).
+    ``windows`` adds ``per_window``, one row per window (:func:`~.protocol.window_rows`); ``plot``
+    draws those rows into a PNG there (:func:`window_figure`) and adds ``plot`` to the report.
 
     ``reference`` is one or more reference CSVs (:mod:`activevital.evaluation.references`: ECG, PPG,
     respiration belt or labelled rates); ``reference_kind``, ``reference_fs``, ``reference_column``,
@@ -374,11 +376,69 @@ def evaluate_recording(
         )
     if run.statuses:
         report["alignment"] = alignment_summary(run)
-    if windows:
+    if windows or plot is not None:
         from activevital.evaluation.protocol import window_rows
 
-        report["per_window"] = window_rows(estimates, first_ns)
+        rows = window_rows(estimates, first_ns)
+        if windows:
+            report["per_window"] = rows
+        if plot is not None:
+            truth = run.truths[0] if run.truths else None
+            source = f"SIMULATED, scenario {truth.scenario!r}, seed {truth.seed}" if truth else "recorded"
+            report["plot"] = str(window_figure(rows, plot, f"{Path(path).name} ({source}), {chosen}"))
     return report
+
+
+def window_figure(rows: list[dict[str, Any]], out: Path, title: str) -> Path:
+    """A PNG at ``out`` of :func:`~.protocol.window_rows`: the heart rate of every window (hollow) and of
+    those the gate trusted (filled) over the window's end, with 2-5 times the trusted breathing rate
+    (where a heart read on a breathing harmonic sits), and the breathing rate below it.
+
+    Raises
+    ------
+    ConfigError
+        Without matplotlib, or where ``out`` is a directory or its folder does not exist.
+    """
+    try:
+        import matplotlib
+    except ImportError:
+        raise ConfigError("evaluate --plot needs matplotlib: pip install matplotlib") from None
+    out = Path(out)
+    if out.is_dir() or not out.parent.is_dir():
+        raise ConfigError(f"evaluate --plot: {out}: name a PNG file in an existing folder")
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.array([r["end_s"] for r in rows], dtype=np.float64)
+
+    def series(key: str, only: str | None = None) -> np.ndarray:
+        return np.array(
+            [np.nan if r[key] is None or (only and not r[only]) else r[key] for r in rows], dtype=np.float64
+        )
+
+    fig, (hr_ax, br_ax) = plt.subplots(2, 1, figsize=(8.0, 5.0), sharex=True)
+    breathing = series("br_per_min", "br_trusted")
+    for k in range(2, 6):  # where a heart read on a breathing harmonic would sit
+        harmonic = k * breathing
+        if np.nanmin(harmonic, initial=np.inf) <= 130.0:
+            hr_ax.plot(
+                t, harmonic, "_", ms=9, color="tab:orange", alpha=0.7, label="2-5 x BR" if k == 2 else None
+            )
+    hr_ax.plot(t, series("hr_bpm"), "o", mfc="none", color="0.55", label="every window")
+    hr_ax.plot(t, series("hr_bpm", "hr_trusted"), "o", color="tab:blue", label="trusted by the gate")
+    hr_ax.set_ylabel("HR [bpm]")
+    hr_ax.set_ylim(40.0, 130.0)
+    hr_ax.legend(loc="best", fontsize=8)
+    br_ax.plot(t, series("br_per_min"), "o", mfc="none", color="0.55", label="every window")
+    br_ax.plot(t, series("br_per_min", "br_trusted"), "o", color="tab:green", label="trusted")
+    br_ax.set_ylabel("BR [/min]")
+    br_ax.set_xlabel("end of the window [s from the first radar sample]")
+    br_ax.legend(loc="best", fontsize=8)
+    hr_ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
 
 
 def print_report(report: dict[str, Any]) -> None:

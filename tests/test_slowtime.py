@@ -201,6 +201,12 @@ def test_real_25_per_min_recording_imports_and_gives_25_per_min(tmp_path: Path) 
     assert len(spreads) >= 15 and float(np.median(spreads)) < 0.03
     text = activevital("evaluate", str(out), "--windows").stdout
     assert "per window:" in text and text.count(" low_quality") >= 20
+    # and drawn: a PNG where the report says
+    png = tmp_path / "windows.png"
+    drawn = json.loads(activevital("evaluate", str(out), "--plot", str(png), "--json").stdout)
+    assert drawn["plot"] == str(png) and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    refused = activevital("evaluate", str(out), "--plot", str(tmp_path))
+    assert refused.returncode == 2 and "name a PNG file" in refused.stderr
 
 
 def test_real_unlabelled_recording_imports_and_yields_a_breathing_rate(tmp_path: Path) -> None:
