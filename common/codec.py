@@ -35,8 +35,9 @@ M = TypeVar("M", bound=Message)
 _U8 = struct.Struct("<B")
 _U16 = struct.Struct("<H")
 _U32 = struct.Struct("<I")
+# descriptor bytes -> (dtype, its str, its item size): read once here, not from numpy per message
 _DTYPES = {
-    np.dtype(d).str.encode(): np.dtype(d)
+    np.dtype(d).str.encode(): (np.dtype(d), np.dtype(d).str, np.dtype(d).itemsize)
     for d in ("u1", "i1", "<u2", "<i2", "<u4", "<i4", "<u8", "<i8", "<f4", "<f8", "<c8", "<c16")
 }
 _DIMS = [f"<{n}I" for n in range(MAX_ARRAY_DIMS + 1)]
@@ -44,7 +45,8 @@ _BY_SCHEMA_BYTES = {name.encode("ascii"): cls for name, cls in MESSAGES_BY_SCHEM
 _class_prefix: dict[type[Message], tuple[bytes, dict[str, bool], bytes, tuple[str, ...]]] = {}
 _descriptor_cache: dict[tuple[str, tuple[int, ...]], bytes] = {}
 # Per class: (descriptor bytes incl. the array count, parsed layout, bytes from the count to the end).
-_layout_cache: dict[type[Message], tuple[bytes, list[tuple[np.dtype, tuple[int, ...], int, int]], int]] = {}
+_Layout = list[tuple[np.dtype, str, tuple[int, ...], int, int]]
+_layout_cache: dict[type[Message], tuple[bytes, _Layout, int]] = {}
 
 
 def _prefix_for(cls: type[Message]) -> tuple[bytes, dict[str, bool], bytes, tuple[str, ...]]:
@@ -59,14 +61,13 @@ def _prefix_for(cls: type[Message]) -> tuple[bytes, dict[str, bool], bytes, tupl
     return cached
 
 
-def _descriptor(value: np.ndarray) -> bytes:
-    key = (value.dtype.str, value.shape)
+def _descriptor(dtype_str: str, shape: tuple[int, ...]) -> bytes:
+    key = (dtype_str, shape)
     cached = _descriptor_cache.get(key)
     if cached is None:
-        dtype = value.dtype.str.encode()
-        cached = (
-            _U8.pack(len(dtype)) + dtype + _U8.pack(value.ndim) + struct.pack(_DIMS[value.ndim], *value.shape)
-        )
+        dtype = dtype_str.encode()
+        ndim = len(shape)
+        cached = _U8.pack(len(dtype)) + dtype + _U8.pack(ndim) + struct.pack(_DIMS[ndim], *shape)
         if len(_descriptor_cache) < 4096:
             _descriptor_cache[key] = cached
     return cached
@@ -80,15 +81,22 @@ def encode(message: Message) -> bytes:
         return b"".join((prefix, _U32.pack(len(meta)), meta, b"\x00"))
     meta = message.__pydantic_serializer__.to_json(message, exclude=exclude)
     meta = meta[:-1] + (b"," if len(meta) > 2 else b"") + placeholders + b"}"
-    parts: list[bytes | memoryview] = [prefix, _U32.pack(len(meta)), meta, _U8.pack(len(names))]
-    buffers: list[bytes | memoryview] = []
+    parts: list[bytes | np.ndarray] = [prefix, _U32.pack(len(meta)), meta, _U8.pack(len(names))]
+    arrays: list[np.ndarray] = []
+    # As few numpy attributes as possible: on a latency-bound bus each message meets a cold core, where
+    # every one of them costs microseconds (`activevital bench bus`). The array itself is the buffer.
     for name in names:
         value: np.ndarray = getattr(message, name)
-        if value.dtype.byteorder == ">" or not value.data.c_contiguous:
-            value = np.ascontiguousarray(value, dtype=value.dtype.newbyteorder("<"))
-        parts.append(_descriptor(value))
-        buffers.append(value.data)
-    return b"".join(parts + buffers)
+        dtype_str = value.dtype.str
+        if dtype_str[0] == ">":
+            value = value.astype(value.dtype.newbyteorder("<"))
+            dtype_str = value.dtype.str
+        parts.append(_descriptor(dtype_str, value.shape))
+        arrays.append(value)
+    try:
+        return b"".join(parts + arrays)
+    except TypeError:  # an array that is not C-contiguous exposes no flat buffer: copy it into C order
+        return b"".join(parts + [np.ascontiguousarray(a) for a in arrays])
 
 
 def peek_schema(payload: bytes | bytearray | memoryview) -> tuple[str, int]:
@@ -154,23 +162,23 @@ def _decode_body(data: bytes, cls: type[M], offset: int, names: tuple[str, ...])
         else:
             start = offset
             layout = _read_layout(cls, data, offset, len(names))
-            offset = layout[-1][3] if layout else offset + 1
+            offset = layout[-1][4] if layout else offset + 1
             descriptors = data[start:offset]
-            nbytes_total = sum(n * dtype.itemsize for dtype, _, n, _ in layout)
+            nbytes_total = sum(nbytes for _, _, _, nbytes, _ in layout)
             if size - offset == nbytes_total:
                 _layout_cache[cls] = (descriptors, layout, len(descriptors) + nbytes_total)
     except (struct.error, IndexError):
         raise DecodeError(f"{cls.schema_name}: payload of {size} bytes is truncated in its header") from None
-    arrays = []
-    for dtype, shape, n, _ in layout:
-        nbytes = n * dtype.itemsize
+    # (array, dtype str, ndim): the validator checks the descriptor's strings, not numpy attributes
+    arrays: list[tuple[np.ndarray, str, int]] = []
+    for dtype, dtype_str, shape, nbytes, _ in layout:
         if offset + nbytes > size:
             raise DecodeError(
                 f"{cls.schema_name}: array {dtype.name}{list(shape)} needs {nbytes} bytes, {size - offset} remain"
             )
         try:
             # One read-only view of the payload in the final shape (frombuffer + reshape made two).
-            arrays.append(np.ndarray(shape, dtype, data, offset))
+            arrays.append((np.ndarray(shape, dtype, data, offset), dtype_str, len(shape)))
         except ValueError:  # an empty array whose other dimensions multiply past numpy's limit
             raise DecodeError(f"{cls.schema_name}: array shape {list(shape)} is too large") from None
         offset += nbytes
@@ -182,10 +190,9 @@ def _decode_body(data: bytes, cls: type[M], offset: int, names: tuple[str, ...])
         raise DecodeError(f"{cls.schema_name}: {_summarise(exc)}") from None
 
 
-def _read_layout(
-    cls: type[Message], data: bytes, offset: int, expected_count: int
-) -> list[tuple[np.dtype, tuple[int, ...], int, int]]:
-    """Parse the array count and descriptors at ``offset``: (dtype, shape, element count, end offset)."""
+def _read_layout(cls: type[Message], data: bytes, offset: int, expected_count: int) -> _Layout:
+    """Parse the array count and descriptors at ``offset``: (dtype, its str, shape, byte count, end
+    offset) per array."""
     count = data[offset]
     offset += 1
     if count != expected_count:
@@ -193,8 +200,8 @@ def _read_layout(
     layout = []
     for _ in range(count):
         dlen = data[offset]
-        dtype = _DTYPES.get(data[offset + 1 : offset + 1 + dlen])
-        if dtype is None:
+        known = _DTYPES.get(data[offset + 1 : offset + 1 + dlen])
+        if known is None:
             raise DecodeError(
                 f"{cls.schema_name}: array dtype {data[offset + 1 : offset + 1 + dlen]!r} is not allowed"
             )
@@ -207,7 +214,7 @@ def _read_layout(
         n = 1
         for dim in shape:
             n *= dim
-        layout.append((dtype, shape, n, offset))
+        layout.append((known[0], known[1], shape, n * known[2], offset))
     return layout
 
 

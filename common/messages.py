@@ -77,7 +77,16 @@ class ArraySpec:
             arrays = info.context["arrays"]
             if not 0 <= value < len(arrays):
                 raise ValueError(f"array placeholder {value} refers to no decoded array")
-            value = arrays[value]
+            # (array, dtype str, ndim) as the codec read them from the payload's descriptor: checked as
+            # Python values, since each numpy attribute costs microseconds on a cold core (bench bus)
+            array, dtype_str, ndim = arrays[value]
+            if dtype_str not in self.dtypes and array.dtype.name not in self.dtype_names:
+                raise ValueError(f"dtype {array.dtype.name} not allowed; expected one of {self.dtype_names}")
+            if self.ndim is not None and ndim != self.ndim:
+                raise ValueError(f"expected {self.ndim} dimensions, got shape {array.shape}")
+            if dtype_str[1] == "f" and not np.isfinite(array).all():
+                raise ValueError("array holds NaN or infinite values")
+            return array
         if not isinstance(value, np.ndarray):
             raise ValueError(f"expected a numpy array, got {type(value).__name__}")
         # dtype.str first: dtype.name builds a new string each call (about 2 us, a third of decoding a
