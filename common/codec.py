@@ -19,7 +19,7 @@ is a :class:`DecodeError` that says what was wrong. Decoded arrays are read-only
 from __future__ import annotations
 
 import struct
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 from pydantic import ValidationError
@@ -81,8 +81,8 @@ def encode(message: Message) -> bytes:
         return b"".join((prefix, _U32.pack(len(meta)), meta, b"\x00"))
     meta = message.__pydantic_serializer__.to_json(message, exclude=exclude)
     meta = meta[:-1] + (b"," if len(meta) > 2 else b"") + placeholders + b"}"
-    parts: list[bytes | np.ndarray] = [prefix, _U32.pack(len(meta)), meta, _U8.pack(len(names))]
-    arrays: list[np.ndarray] = []
+    parts: list[bytes] = [prefix, _U32.pack(len(meta)), meta, _U8.pack(len(names))]
+    arrays: list[Any] = []  # ndarrays: buffers to bytes.join, which their stubs do not declare
     # As few numpy attributes as possible: on a latency-bound bus each message meets a cold core, where
     # every one of them costs microseconds (`activevital bench bus`). The array itself is the buffer.
     for name in names:
@@ -94,9 +94,10 @@ def encode(message: Message) -> bytes:
         parts.append(_descriptor(dtype_str, value.shape))
         arrays.append(value)
     try:
-        return b"".join(parts + arrays)
+        return b"".join([*parts, *arrays])
     except TypeError:  # an array that is not C-contiguous exposes no flat buffer: copy it into C order
-        return b"".join(parts + [np.ascontiguousarray(a) for a in arrays])
+        contiguous: list[Any] = [np.ascontiguousarray(a) for a in arrays]
+        return b"".join([*parts, *contiguous])
 
 
 def peek_schema(payload: bytes | bytearray | memoryview) -> tuple[str, int]:
