@@ -288,3 +288,31 @@ def test_gen_certs_makes_certificates_the_ca_verifies(tmp_path):
         ["openssl", "verify", "-CAfile", ca, str(other / "vision.pem")], capture_output=True
     )
     assert refused.returncode != 0
+
+
+@pytest.mark.parametrize("example", ["activevital.env.example", "second-computer.env.example"])
+def test_environment_examples_load_in_a_shell_and_their_arguments_parse(example: str) -> None:
+    """deploy.md loads the file into a shell (`set -a; . FILE; set +a`) for the one-shot commands, and
+    each unit expands its ACTIVEVITAL_ARGS_<SERVICE> into words: both must work as written."""
+    import sys
+
+    path = DEPLOY / example
+    shell = subprocess.run(
+        ["sh", "-c", f'set -a; . "{path}"; set +a; env'], capture_output=True, text=True, check=True
+    )
+    assert shell.stderr == "", shell.stderr  # an unquoted value with spaces runs its second word
+    loaded = dict(line.split("=", 1) for line in shell.stdout.splitlines() if line.startswith("ACTIVEVITAL_"))
+    commands = {"RECORDER": "record", "RADAR_INGEST": "radar-ingest"}
+    args = {k[len("ACTIVEVITAL_ARGS_") :]: v for k, v in loaded.items() if k.startswith("ACTIVEVITAL_ARGS_")}
+    assert args, "no ACTIVEVITAL_ARGS_ in the example"
+    for service, value in args.items():
+        command = commands.get(service, service.lower())
+        extra = ["-o", "/tmp/x.mcap"] if command == "record" else []
+        # the words as systemd and sh split an unquoted $VAR; --help after them ends the parse there
+        out = subprocess.run(
+            [sys.executable, "-m", "activevital.cli", command, *extra, *value.split(), "--help"],
+            capture_output=True,
+            text=True,
+            env={k: v for k, v in os.environ.items() if not k.startswith("ACTIVEVITAL_")},
+        )
+        assert out.returncode == 0, f"{example}: ACTIVEVITAL_ARGS_{service}={value!r}: {out.stderr}"
