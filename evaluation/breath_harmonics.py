@@ -103,13 +103,11 @@ def harmonic_levels_db(displacement_mm: np.ndarray, fs_hz: float) -> dict[str, f
 def breath_interval_cv(displacement_mm: np.ndarray, fs_hz: float) -> float | None:
     """Spread of the breath intervals (std / mean) that our chain's breathing branch finds in a stretch,
     as ``activevital evaluate --windows`` reports it per window; None with fewer than three intervals."""
+    from activevital.evaluation.protocol import interval_spread
     from activevital.services.vitals.algorithms.base import ChainParams, breath_branch
 
     _, _, peaks_s, _, _ = breath_branch(np.asarray(displacement_mm) * 1e-3, fs_hz, ChainParams())
-    intervals = np.diff(np.asarray(peaks_s, dtype=np.float64))
-    if intervals.size < 3 or not intervals.mean() > 0:
-        return None
-    return float(intervals.std() / intervals.mean())
+    return interval_spread(np.diff(np.asarray(peaks_s, dtype=np.float64)))
 
 
 def _levels(displacement_mm: np.ndarray, fs_hz: float) -> dict[str, Any]:

@@ -49,6 +49,7 @@ __all__ = [
     "evaluate_against_reference",
     "format_window_rows",
     "hr_scored_windows",
+    "interval_spread",
     "match_intervals",
     "merge_peaks",
     "reference_hr_bpm",
@@ -260,6 +261,14 @@ def estimates_only(estimates: Sequence[VitalsEstimate]) -> dict[str, float | int
     }
 
 
+def interval_spread(intervals_s: Sequence[float] | np.ndarray) -> float | None:
+    """Std / mean of breath intervals [-]; None with fewer than three (too few to say how even)."""
+    intervals = np.asarray(intervals_s, dtype=np.float64)
+    if intervals.size < 3 or not intervals.mean() > 0:
+        return None
+    return float(intervals.std() / intervals.mean())
+
+
 def window_rows(estimates: Sequence[VitalsEstimate], first_ns: int) -> list[dict[str, Any]]:
     """One row per window, what the chain decided in it (``activevital evaluate --windows``).
 
@@ -273,7 +282,6 @@ def window_rows(estimates: Sequence[VitalsEstimate], first_ns: int) -> list[dict
     for e in sorted(estimates, key=lambda e: e.window_end_ns):
         hr = e.hr_ungated_bpm if e.hr_ungated_bpm is not None else e.hr_bpm
         br = e.br_bpm if e.br_bpm is not None else e.br_ungated_bpm
-        intervals = np.asarray(e.breath_intervals_s, dtype=np.float64)
         rows.append(
             {
                 "end_s": (e.window_end_ns - first_ns) / 1e9,
@@ -283,11 +291,7 @@ def window_rows(estimates: Sequence[VitalsEstimate], first_ns: int) -> list[dict
                 "hr_quality_db": e.hr_quality_db,
                 "hr_trusted": e.hr_valid,
                 "hr_over_br": hr / br if hr is not None and br else None,
-                "breath_interval_cv": (
-                    float(intervals.std() / intervals.mean())
-                    if intervals.size >= 3 and intervals.mean() > 0
-                    else None
-                ),
+                "breath_interval_cv": interval_spread(e.breath_intervals_s),
                 "flags": list(e.flags),
             }
         )
