@@ -80,6 +80,10 @@ def demo_run(tmp_path_factory) -> dict:
     stderr_lines: list[str] = []
     reader = threading.Thread(target=lambda: stderr_lines.extend(iter(proc.stderr.readline, "")), daemon=True)
     reader.start()
+    # stdout has its own reader: communicate() would read (and close) stderr under the thread above
+    stdout_parts: list[str] = []
+    out_reader = threading.Thread(target=lambda: stdout_parts.append(proc.stdout.read()), daemon=True)
+    out_reader.start()
 
     def endpoint() -> str | None:
         for line in list(stderr_lines):
@@ -121,8 +125,10 @@ def demo_run(tmp_path_factory) -> dict:
         text=True,
         timeout=60,
     )
-    stdout, _ = proc.communicate(timeout=300)
+    proc.wait(timeout=300)
     reader.join(timeout=5)
+    out_reader.join(timeout=5)
+    stdout = "".join(stdout_parts)
     return {
         "returncode": proc.returncode,
         "stdout": stdout,
