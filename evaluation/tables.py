@@ -817,13 +817,13 @@ def markdown(
             )
     lines += [
         "",
-        f"| {statistics['scored']} recordings x {STATS_RECORD_S:g} s (every one scored; "
-        f"{statistics['valid']} pass the gate) | MAE [bpm] | RMSE [bpm] | P95 [bpm] |",
+        f"| {statistics['recordings']} recordings x {STATS_RECORD_S:g} s ({statistics['scored']} with three "
+        f"true breaths or more, each of them scored; {statistics['valid']} pass the gate) | MAE | RMSE | P95 |",
         "|---|---|---|---|",
     ]
-    for name in ("br", "hr"):
+    for name, unit in (("br", "/min"), ("hr", "bpm")):
         e = statistics[name]
-        lines.append(f"| {name.upper()} | {_f(e['mae'])} | {_f(e['rmse'])} | {_f(e['p95'])} |")
+        lines.append(f"| {name.upper()} [{unit}] | {_f(e['mae'])} | {_f(e['rmse'])} | {_f(e['p95'])} |")
     return "\n".join(lines)
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import pathlib
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -43,16 +43,28 @@ class Breathing(_Section):
         default=5.0, ge=0.0, le=30.0, description="[mm] peak-to-peak anterior-posterior motion at the sternum"
     )
     rate_variability: float = Field(
-        default=0.08, ge=0.0, le=0.5, description="[-] coefficient of variation of the breath intervals"
+        default=0.21,
+        ge=0.0,
+        le=0.5,
+        description="[-] coefficient of variation of the breath intervals [S: Tobin 1988, 20.8 +- 11.5 %]",
     )
     depth_variability: float = Field(
-        default=0.1, ge=0.0, le=0.5, description="[-] coefficient of variation of the per-breath depth [A]"
+        default=0.33,
+        ge=0.0,
+        le=0.5,
+        description="[-] coefficient of variation of the per-breath depth [S: Tobin 1988, VT 33 +- 15 %]",
     )
     inhale_fraction: float = Field(
         default=0.4,
         gt=0.1,
         lt=0.9,
         description="[-] mean fraction of a breath spent inhaling [S: Tobin 1983]",
+    )
+    inhale_fraction_sd: float = Field(
+        default=0.072,
+        ge=0.0,
+        le=0.2,
+        description="[-] per-breath standard deviation of the inhale fraction [S: Tobin 1988, CV 17.9 %]",
     )
     exhale_time_constant: float = Field(
         default=0.3,
@@ -539,7 +551,7 @@ def load_scenario(name_or_path: str | pathlib.Path) -> Scenario:
 
 RANDOM_RANGES = {
     "breathing.depth_mm": (3.0, 6.0),
-    "breathing.rate_variability": (0.05, 0.12),
+    "breathing.rate_variability": (0.093, 0.323),
     "breathing.inhale_fraction": (0.35, 0.5),
     "breathing.exhale_time_constant": (0.15, 0.5),
     "breathing.rib_cage_lag_s": (0.1, 0.3),
@@ -561,6 +573,18 @@ RANDOM_RANGES = {
 """Uniform ranges of :func:`random_scenarios` (keys relative to ``subject``); each range and its source is
 listed in docs/simulator.md. ``heart.hrv_sdnn_ms`` is drawn from its range and then scaled by
 70 / rate_bpm (the range is at 70 bpm)."""
+
+BREATH_VARIABILITY_RANGES = {
+    "breathing.depth_variability": (0.181, 0.479),
+    "inhale_fraction_cv": (0.114, 0.244),
+}
+"""Uniform ranges of the breath-to-breath variability :func:`random_scenarios` draws from a stream of its
+own (so that adding them left every other draw of a seed as it was): the per-breath depth's coefficient
+of variation, and that of the fraction spent inhaling (``breathing.inhale_fraction_sd`` is it times the
+subject's ``inhale_fraction``). With ``breathing.rate_variability`` in :data:`RANDOM_RANGES` they are
+Tobin et al. 1988's means +- one standard deviation over 65 healthy subjects at rest (docs/simulator.md):
+breath-to-breath CV of the rate 20.8 +- 11.5 %, of the tidal volume 33 +- 14.9 %, of Ti/Ttot
+17.9 +- 6.5 %."""
 
 BREATHING_RATE_PRIORS = {
     "paper": ("normal", 13.0, 3.0, 8.0, 20.0),
@@ -598,6 +622,7 @@ def random_scenarios(
     if population not in BREATHING_RATE_PRIORS:
         raise ValueError(f"population must be one of {sorted(BREATHING_RATE_PRIORS)}, got {population!r}")
     rng = np.random.default_rng([seed, 0x5CE7])
+    variability_rng = np.random.default_rng([seed, 0xB7EA])
     kind, a, b, low, high = BREATHING_RATE_PRIORS[population]
 
     def draw(key: str) -> float:
@@ -608,9 +633,13 @@ def random_scenarios(
         value = rng.normal(a, b) if kind == "normal" else rng.uniform(a, b)
         return float(np.clip(value, low, high))
 
+    def variability(key: str) -> float:
+        low, high = BREATH_VARIABILITY_RANGES[key]
+        return float(variability_rng.uniform(low, high))
+
     scenarios = []
     for index in range(n):
-        subject = {
+        subject: dict[str, Any] = {
             "chest_position_m": [
                 draw("chest_position_m.x"),
                 draw("chest_position_m.y"),
@@ -644,6 +673,9 @@ def random_scenarios(
             "sway_yaw_deg": draw("sway_yaw_deg"),
             "random_movements_per_min": draw("random_movements_per_min"),
         }
+        breathing: dict[str, float] = subject["breathing"]
+        breathing["depth_variability"] = variability("breathing.depth_variability")
+        breathing["inhale_fraction_sd"] = variability("inhale_fraction_cv") * breathing["inhale_fraction"]
         scenarios.append(
             Scenario(
                 name=f"random-{seed}-{index}"

@@ -6,8 +6,8 @@ linearly between events; an event is a whole multiple of 2*pi). Sources and rang
 docs/simulator.md.
 
 Breathing: breath intervals are log-normal with coefficient of variation ``rate_variability`` and AR(1)
-correlation 0.5 between neighbours (slow rate drifts). A cycle runs from one breath peak (end of
-inhalation, maximum anterior displacement) to the next: a passive exhalation, an exponential decay
+correlation 0.26 between neighbours (short-term memory, docs/simulator.md). A cycle runs from one breath
+peak (end of inhalation, maximum anterior displacement) to the next: a passive exhalation, an exponential decay
 ``exp(-u^1.5 / tau)`` of the warped exhale time ``u = 1 - (1 - t / T_e)^2`` (``tau`` is
 ``exhale_time_constant``; the warps round the peak and bring the flow to zero at end-expiration), then
 an active inhalation over ``inhale_fraction`` of the cycle whose volume rises as ``1 - (1 - S)^2`` with
@@ -15,8 +15,9 @@ an active inhalation over ``inhale_fraction`` of the cycle whose volume rises as
 volume profile with smooth ends). The volume is C1 everywhere, so its harmonics fall as 1/k^3. Toward fast rates the
 shape blends into a raised cosine (weight a smoothstep from ``sinusoidal_above_bpm`` - 8 /min to
 ``sinusoidal_above_bpm``, the inhale fraction moving toward one half with it): at fast rates the
-exhalation has no time to reach its plateau. Each breath
-has its own depth (CV ``depth_variability``) and inhale fraction. Sighs multiply one breath's depth.
+exhalation has no time to reach its plateau. Each breath has its own depth (CV ``depth_variability``,
+AR(1) 0.30 between neighbours) and inhale fraction (SD ``inhale_fraction_sd``). Sighs multiply one
+breath's depth.
 Breath holds (``apneas``) stop the breathing clock: the chest stays where it was and every later breath
 moves later by the hold's length, so the event times stay exact.
 
@@ -38,7 +39,10 @@ import numpy as np
 
 from .scenario import Apnea, Breathing, Heart, Sigh
 
-_AR_BREATH = 0.5
+# Lag-1 autocorrelations of breath-to-breath variation at rest: expiratory time 0.26 +- 0.12 (the
+# intervals'), tidal volume 0.30 +- 0.15 (the depths') [S: Tobin et al. 1995, docs/simulator.md].
+_AR_BREATH = 0.26
+_AR_DEPTH = 0.30
 _AR_HEART = 0.7
 _EXHALE_WARP = 1.5  # > 1 gives the peak zero slope (a rounded end of inspiration) [A]
 _SINE_BLEND_WIDTH_BPM = 8.0
@@ -148,7 +152,7 @@ class BreathingWaveform:
         self._intervals_tau = np.diff(self._peaks_tau)
         self.peaks_s = self.clock.scenario_time(self._peaks_tau)
         self.intervals_s = np.diff(self.peaks_s)
-        depth = 1.0 + settings.depth_variability * rng.standard_normal(keep)
+        depth = 1.0 + settings.depth_variability * _ar1_normal(rng, keep, _AR_DEPTH)
         self.depths_mm = settings.depth_mm * np.clip(depth, 0.3, 2.0)
         for sigh in sighs or []:
             k = int(np.argmin(np.abs(self.peaks_s - sigh.start_s)))
@@ -158,7 +162,9 @@ class BreathingWaveform:
         self.sine_weight = _smoothstep(0.5 + (settings.rate_bpm - centre) / _SINE_BLEND_WIDTH_BPM)
         # Fast breathing is also symmetric: the inhale fraction moves toward one half with the blend.
         inhale = settings.inhale_fraction + self.sine_weight * (0.5 - settings.inhale_fraction)
-        self.inhale_fraction = np.clip(inhale + 0.03 * rng.standard_normal(keep - 1), 0.15, 0.85)
+        self.inhale_fraction = np.clip(
+            inhale + settings.inhale_fraction_sd * rng.standard_normal(keep - 1), 0.15, 0.85
+        )
 
     def cycle_index(self, t_s: np.ndarray | float) -> np.ndarray:
         """Index k of the cycle [peak k, peak k+1) holding each time."""

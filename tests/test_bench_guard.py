@@ -50,7 +50,13 @@ pytestmark = pytest.mark.slow
 # -3.9 / -4.8 dB, on the arm -4.9 -> -4.1 / -4.0 / -6.7 / -7.9): gated static 0.25 bpm at 78 %, active
 # 0.32 at 69 %; every-window figures unchanged; bounds unchanged. (Without the floor, tried before it,
 # the fastest band's gate was -9.9 dB and this set's static gated MAE 3.60 bpm: its 55 bpm subject read
-# at 1.5 times passed there.)
+# at 1.5 times passed there.) The simulator's breath-to-breath variability from Tobin et al. 1988 and 1995
+# (2026-12-25; interval CV 0.05-0.12 -> 0.09-0.32, depth CV 0.1 -> 0.18-0.48, neighbours 0.5 -> 0.26)
+# and the gates recalibrated on it (ours fixed -3.1 / -2.5 / -5.8 / -6.1 dB, on the arm -6.0 / -5.3 /
+# -6.2 / -8.8): static every window 5.47 -> 0.40 bpm (paper chain 11.48), BI 0.076 s, gated 0.39 bpm at
+# 89 %, heart-free windows passing 7 %; active every window 6.39 -> 1.36 bpm (paper chain 11.76), BI
+# 0.15 s, gated 0.70 at 83 %: the 55 bpm subject's reading at 1.5 times its rate is gone from this set
+# (why was not looked at). Bounds unchanged.
 HR_ALL_BOUND_BPM = 7.5
 BI_ALL_BOUND_S = 0.15
 GATED_COVERAGE_MIN = 0.45

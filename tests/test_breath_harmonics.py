@@ -94,7 +94,9 @@ def test_the_simulated_breaths_carry_heart_band_harmonics_like_the_real_person()
     # percent to tens of percent, the simulated ones a spread of their own (docs/simulator.md)
     spread = result["breath_interval_cv"]
     assert spread["real"]["n"] == 3 and 0.02 < spread["real"]["median"] < 0.3
-    assert spread["slowtime"]["n"] >= 3 and spread["sim"]["n"] >= 2
+    # (the simulated subjects' 19.8 s: at 8-13 /min and uneven breaths few hold three intervals)
+    assert spread["slowtime"]["n"] >= 3 and spread["sim"]["n"] >= 1
+    assert 0.02 < spread["sim"]["median"] < 0.6
     assert "| breath interval CV [%] |" in result["markdown"]
 
 

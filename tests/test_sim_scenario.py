@@ -117,6 +117,30 @@ def test_random_scenarios_are_seeded_and_within_the_documented_ranges():
     assert len({s.seed for s in first}) == 20
 
 
+def test_breath_to_breath_variability_is_drawn_from_tobin_1988_on_a_stream_of_its_own():
+    subjects = [s.subject.breathing for s in random_scenarios(200, seed=12)]
+    rate_cv = np.array([b.rate_variability for b in subjects])
+    depth_cv = np.array([b.depth_variability for b in subjects])
+    inhale_cv = np.array([b.inhale_fraction_sd / b.inhale_fraction for b in subjects])
+    # Tobin et al. 1988, means +- one SD over 65 subjects: rate 20.8 +- 11.5 %, tidal volume
+    # 33 +- 14.9 %, Ti/Ttot 17.9 +- 6.5 %
+    for values, (low, high) in (
+        (rate_cv, (0.093, 0.323)),
+        (depth_cv, (0.181, 0.479)),
+        (inhale_cv, (0.114, 0.244)),
+    ):
+        assert values.min() >= low and values.max() <= high
+        assert np.median(values) == pytest.approx(0.5 * (low + high), abs=0.1 * (high - low))
+    assert np.corrcoef(rate_cv, depth_cv)[0, 1] == pytest.approx(0.0, abs=0.2)  # drawn independently
+    # The variability's own stream: the rest of each subject is what the main stream alone gives, so a
+    # breathing rate or heart drawn before it came in is drawn the same now
+    main = np.random.default_rng([12, 0x5CE7])
+    chest_x_low, chest_x_high = RANDOM_RANGES["chest_position_m.x"]
+    assert random_scenarios(1, seed=12)[0].subject.chest_position_m[0] == pytest.approx(
+        main.uniform(chest_x_low, chest_x_high)
+    )
+
+
 def test_breathing_rate_priors_of_the_paper_set_and_the_fast_stress_set():
     paper = np.array([s.subject.breathing.rate_bpm for s in random_scenarios(400, seed=11)])
     assert paper.min() >= 8.0 and paper.max() <= 20.0

@@ -45,6 +45,29 @@ def test_breathing_is_not_a_sinusoid_and_varies_from_breath_to_breath():
     assert second / fundamental > 0.05
 
 
+def test_breaths_vary_as_drawn_with_a_short_memory():
+    # Tobin 1988's mean variability at rest, neighbours correlated as Tobin 1995 measured (0.26 for the
+    # intervals, 0.30 for the depths)
+    w = world(
+        {
+            "breathing": {
+                "rate_bpm": 12.0,
+                "rate_variability": 0.21,
+                "depth_variability": 0.33,
+                "inhale_fraction_sd": 0.075,
+            }
+        },
+        duration_s=3600.0,
+    )
+    intervals = np.diff(w.breath_peak_times_s)
+    assert np.std(intervals) / np.mean(intervals) == pytest.approx(0.21, rel=0.15)
+    assert np.corrcoef(intervals[:-1], intervals[1:])[0, 1] == pytest.approx(0.26, abs=0.1)
+    depths = w.breathing.depths_mm[: len(intervals)]
+    assert np.std(depths) / np.mean(depths) == pytest.approx(0.33, rel=0.15)
+    assert np.corrcoef(depths[:-1], depths[1:])[0, 1] == pytest.approx(0.30, abs=0.1)
+    assert np.std(w.breathing.inhale_fraction[: len(intervals)]) == pytest.approx(0.075, rel=0.15)
+
+
 def test_heartbeats_have_the_set_rate_and_variability_and_the_pulse_follows_each_beat():
     w = world({"heart": {"rate_bpm": 72.0, "hrv_sdnn_ms": 40.0}}, duration_s=600.0)
     ibi = np.diff(w.beat_times_s)

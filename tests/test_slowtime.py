@@ -196,7 +196,7 @@ def test_real_25_per_min_recording_imports_and_gives_25_per_min(tmp_path: Path) 
     rows = listed["per_window"]
     assert len(rows) == 40 and sum(r["hr_trusted"] for r in rows) == listed["hr_windows"]
     assert [round(r["end_s"]) for r in rows] == list(range(20, 100, 2))
-    # breaths as even as a metronome's: a person's vary 5-12 % (docs/simulator.md), these far less
+    # breaths as even as a metronome's: people's vary 9-32 % (Tobin 1988, docs/simulator.md), these far less
     spreads = [r["breath_interval_cv"] for r in rows[-20:] if r["breath_interval_cv"] is not None]
     assert len(spreads) >= 15 and float(np.median(spreads)) < 0.03
     text = activevital("evaluate", str(out), "--windows").stdout

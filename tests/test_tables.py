@@ -148,13 +148,18 @@ def test_the_interval_over_subjects_holds_the_pooled_mae_and_widens_with_a_subje
         "bi_extra": 0,
     }
     stats = {
-        "scored": 0,
-        "valid": 0,
-        "br": {"mae": None, "rmse": None, "p95": None},
+        "recordings": 30,
+        "scored": 28,
+        "valid": 20,
+        "br": {"mae": 0.5, "rmse": None, "p95": None},
         "hr": {"mae": None, "rmse": None, "p95": None},
     }
-    line = next(x for x in tables.markdown([row], stats).splitlines() if x.startswith("| static | ours |"))
+    text = tables.markdown([row], stats)
+    line = next(x for x in text.splitlines() if x.startswith("| static | ours |"))
     assert f"| 2.00 [{lo:.2f}, {hi:.2f}] |" in line and "| 0.10 [0.05, 0.20] |" in line
+    # the statistics table says how many recordings had a reference, not "every one scored"
+    assert "| 30 recordings x 25 s (28 with three true breaths or more" in text
+    assert "| BR [/min] | 0.50 |" in text
 
 
 def test_the_paired_interval_shows_a_uniform_gain_the_two_maes_intervals_cannot() -> None:

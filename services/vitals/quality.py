@@ -29,8 +29,8 @@ HR_GATE_RATE_EDGES_BPM: tuple[float, ...] = (60.0, 70.0, 80.0)
 per band, set on the heart-free windows whose (wrong) rate fell in it [A, V]. Why: where a window without
 a heartbeat finds its period is not spread over the heart band but a property of the chain (ours: 87 %
 of the heart-free windows of development seeds 1000, 1100, 1800 and 1900 at 55-80 bpm, where the
-band-passed second derivative of a breathing chest rings; 3 % on a fixed mount and 9 % on the arm from
-80 bpm on, of the six `GATE_SEEDS`), so one gate over all
+band-passed second derivative of a breathing chest rings; 5 % on a fixed mount and 10 % on the arm
+from 80 bpm on, of the six `GATE_SEEDS`), so one gate over all
 rates failed the fast hearts to keep out the slow rates' noise. A gate per band passes at most 10 % of
 the heart-free windows in each band, and so of all of them; no band's gate lies more than
 :data:`~activevital.evaluation.gates.BAND_FLOOR_BELOW_DB` below the gate over every band, because what
@@ -39,12 +39,12 @@ development seeds 1000, 1100, 1800, 1900, 1910 and 1920, each scored under the g
 (docs/results.md)."""
 
 HR_QUALITY_THRESHOLDS: dict[str, tuple[float, ...]] = {
-    "activevital": (-2.6, -1.2, -3.9, -4.8),
-    "activevital-paper": (12.6, 12.6, 12.6, 11.5),
-    "second-order-de": (-8.6, -7.4, -8.7, -7.2),
-    "bandpass": (18.7, 18.3, 18.9, 18.7),
-    "scattering-model": (17.2, 15.2, 13.9, 16.9),
-    "ti": (0.8, 1.4, 0.2, 0.9),
+    "activevital": (-3.1, -2.5, -5.8, -6.1),
+    "activevital-paper": (11.6, 11.6, 11.6, 10.0),
+    "second-order-de": (-6.4, -6.5, -7.6, -8.9),
+    "bandpass": (17.4, 16.5, 14.2, 17.2),
+    "scattering-model": (16.3, 13.5, 12.8, 12.8),
+    "ti": (0.1, 0.2, -1.1, 0.1),
 }
 """[dB] per algorithm and rate band (:data:`HR_GATE_RATE_EDGES_BPM`): the HR quality
 (``AlgorithmResult.hr_quality_db``, each algorithm's own figure, see its class) at or above which a
@@ -56,24 +56,25 @@ than :data:`~activevital.evaluation.gates.MIN_BAND_WINDOWS` such windows takes t
 band, and none lies more than :data:`~activevital.evaluation.gates.BAND_FLOOR_BELOW_DB` below that one;
 rounded up to 0.1 dB. The arm's is the same over the active windows. Calibrated by
 ``activevital bench gates --workers 2 --json`` (SIMULATED, development seeds 1000, 1100, 1800, 1900,
-1910 and 1920 pooled, 16 subjects each x 75 s per paradigm, 576 s). Ours: the static 90th percentiles
-per band -2.64 / -1.27 / -3.95 / -9.75 dB over 407 / 1290 / 330 / 60 windows, -1.89 over every band,
-so the fastest band's gate is the floor, -4.8; on the arm -4.19 / -4.08 / -6.72 / -10.60 over 341 /
-1226 / 485 / 191 windows, -4.91 over every band, the fastest band -7.9. A seed's draw of 16 subjects
-passes 2.4-14.5 % of ours under the gates of the other five (the JSON's ``held_out``; one gate per
-mount: 3.8-15.4 %). The figures differ in kind:
+1910 and 1920 pooled, 16 subjects each x 75 s per paradigm, 632 s; on the simulator of the twenty-third
+report run). Ours: the static 90th percentiles per band -3.13 / -2.56 / -5.90 / -8.76 dB over 435 /
+1267 / 424 / 108 windows, -3.20 over every band, so the fastest band's gate is the floor, -6.1; on the
+arm -6.06 / -5.32 / -6.21 / -10.55 over 392 / 1206 / 572 / 246 windows, -5.84 over every band, the
+fastest band -8.8. A seed's draw of 16 subjects passes 4.5-11.8 % of ours on a fixed mount and
+5.4-17.3 % on the arm under the gates of the other five (the JSON's ``held_out``; 2.4-14.5 % on the
+simulator before). The figures differ in kind:
 ``activevital`` and ``second-order-de`` report an autocorrelation confidence (r = 0.5 is 0 dB), ``ti``
 TI's energy ratio, the others a spectral peak-to-floor ratio. The pipeline setting
 ``hr_min_quality_db`` overrides both tables, at every rate, for one run. Until the twenty-second report
 run one gate served every rate (-1.8 dB for ours here, -4.9 on the arm; docs/results.md)."""
 
 HR_QUALITY_THRESHOLDS_ON_ARM: dict[str, tuple[float, ...]] = {
-    "activevital": (-4.1, -4.0, -6.7, -7.9),
-    "activevital-paper": (12.2, 12.2, 12.3, 9.7),
-    "second-order-de": (-9.5, -8.9, -9.3, -11.6),
-    "bandpass": (18.1, 17.9, 16.1, 18.0),
-    "scattering-model": (16.6, 14.3, 13.1, 13.1),
-    "ti": (0.4, 1.0, -0.6, -2.5),
+    "activevital": (-6.0, -5.3, -6.2, -8.8),
+    "activevital-paper": (11.2, 11.2, 11.2, 8.8),
+    "second-order-de": (-9.6, -8.2, -8.9, -11.0),
+    "bandpass": (16.9, 16.3, 13.8, 16.7),
+    "scattering-model": (15.9, 12.8, 12.2, 12.2),
+    "ti": (-0.1, 0.1, -1.2, -3.1),
 }
 """[dB] per algorithm and rate band: the HR gate of a radar on the arm (the pipeline is handed arm states
 within the window or the one before it), from the active heart-free control windows from the first
