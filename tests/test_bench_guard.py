@@ -56,7 +56,10 @@ pytestmark = pytest.mark.slow
 # -6.2 / -8.8): static every window 5.47 -> 0.40 bpm (paper chain 11.48), BI 0.076 s, gated 0.39 bpm at
 # 89 %, heart-free windows passing 7 %; active every window 6.39 -> 1.36 bpm (paper chain 11.76), BI
 # 0.15 s, gated 0.70 at 83 %: the 55 bpm subject's reading at 1.5 times its rate is gone from this set
-# (why was not looked at). Bounds unchanged.
+# (why was not looked at). Bounds unchanged. Our breath peaks refined on a wider band and our gates
+# recalibrated after it (2026-12-25; ours -3.1 -> -2.9 dB fixed and -6.0 -> -5.9 on the arm below 60
+# bpm): static BI 0.076 -> 0.049 s, gated 0.36 bpm at 87 %; active BI 0.15 -> 0.14 s, gated 0.70 at
+# 83 %; heart-free 7 %; every-window HR unchanged.
 HR_ALL_BOUND_BPM = 7.5
 BI_ALL_BOUND_S = 0.15
 GATED_COVERAGE_MIN = 0.45

@@ -230,7 +230,8 @@ def test_anatomical_chest_point_is_not_the_paper_anchor():
 
 
 def test_anatomical_chest_point_breathes_with_the_surface_there():
-    world = camera(subject={"breathing": {"depth_mm": 6.0, "rate_bpm": 12.0}}).world
+    # every breath 6 mm deep (no breath-to-breath depth variability), so the travel is the geometry's
+    world = camera(subject={"breathing": {"depth_mm": 6.0, "rate_bpm": 12.0, "depth_variability": 0.0}}).world
     t = np.arange(0.0, 30.0, 0.05)
     along = np.array([(world.anatomical_chest_point_m(s) - world.anatomical_chest_point_m(0.0)) for s in t])
     travel = along @ world.anterior_axis

@@ -240,3 +240,45 @@ def test_harmonic_sum_prefers_a_line_with_harmonics_over_a_taller_lone_line() ->
     assert freqs[np.argmax(fundamental_only)] == pytest.approx(0.95)
     with pytest.raises(ValueError, match="harmonics"):
         harmonic_sum(freqs, spectrum, (0.8, 2.0), 0)
+
+
+def test_breath_peaks_refined_on_a_wider_band_land_on_uneven_breaths_tops() -> None:
+    # Breaths as uneven as Tobin et al. 1988 measured (the simulator's breathing waveform alone, whose
+    # peak times are its exact maxima): the 0.1-0.6 Hz band rounds each top toward the breath's middle,
+    # by an amount that changes from breath to breath with its shape, and the intervals with it; the
+    # 0.08-1.0 Hz refinement (ActiveVital.breath_peak_refine_band_hz) puts the tops back nearer.
+    from activevital.services.vitals.algorithms.base import ChainParams, breath_branch
+    from activevital.services.vitals.dsp.peaks import refine_peak_times
+    from activevital.sim.scenario import Scenario
+    from activevital.sim.world import World
+
+    breathing = {"rate_bpm": 12.0, "rate_variability": 0.25, "depth_variability": 0.35}
+    world = World(
+        Scenario.model_validate({"seed": 3, "duration_s": 400.0, "subject": {"breathing": breathing}})
+    )
+    fs = 20.0
+    offsets: dict[bool, list[float]] = {False: [], True: []}
+    for start in np.arange(0.0, 380.0, 20.0):
+        t = start + np.arange(0.0, 20.0, 1.0 / fs)
+        x = world.breathing.displacement_mm(t) * 1e-3
+        true = world.breath_peak_times_s
+        true = true[(true > start + 2) & (true < start + 18)]
+        for refine in (False, True):
+            _, _, peaks, _, _ = breath_branch(
+                x, fs, ChainParams(), refine_band_hz=(0.08, 1.0) if refine else None
+            )
+            for p in true:
+                offsets[refine].append(float((start + peaks)[np.argmin(np.abs(start + peaks - p))] - p))
+    before, after = np.array(offsets[False]), np.array(offsets[True])
+    assert after.size > 50
+    # what the intervals feel is the offset's spread (0.12 s -> 0.05 s here); its mean moves toward zero
+    assert np.std(after) < 0.5 * np.std(before), (np.std(before), np.std(after))
+    assert abs(np.mean(after)) < abs(np.mean(before))
+    # the refinement itself: a top within reach moves to it, one out of reach and the edges stay put
+    y = -((np.arange(100) - 40.0) ** 2)
+    assert refine_peak_times(y, 10.0, np.array([3.7]), 0.5) == pytest.approx([4.0])
+    # out of reach: as far as allowed (and the parabola's half sample)
+    assert 2.5 <= refine_peak_times(y, 10.0, np.array([2.0]), 0.5)[0] <= 2.55
+    assert refine_peak_times(y, 10.0, np.array([0.0]), 0.0) == pytest.approx([0.0])
+    with pytest.raises(ValueError, match="radius_s"):
+        refine_peak_times(y, 10.0, np.array([1.0]), -1.0)

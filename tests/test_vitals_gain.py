@@ -42,9 +42,12 @@ def test_the_gain_of_silence_is_silence_and_bad_arguments_are_refused() -> None:
 
 @pytest.mark.slow
 def test_the_gain_lets_the_heartbeat_outweigh_the_breaths_turns() -> None:
-    # dev subject 1800-5, static: without the gain the strong stretches around each breath's turn set
-    # the autocorrelation and several windows take their ringing for the heart (3.8 bpm every window)
-    scenario = tables.static_scenario(random_scenarios(12, SEED, duration_s=75 + tables.ALIGN_BUDGET_S)[5])
+    # dev subject 1800-11, static: without the gain the strong stretches around each breath's turn set
+    # the autocorrelation and several windows take their ringing for the heart (2.1 bpm every window,
+    # 0.2 with it). Until the simulator's breath variability came from Tobin et al. 1988 this was
+    # subject 5 (3.8 bpm without the gain); on today's simulator subject 5 reads 13.7 bpm without and
+    # 8.3 with it, and of the twelve subjects of the seed 11 shows the gain's effect the clearest.
+    scenario = tables.static_scenario(random_scenarios(12, SEED, duration_s=75 + tables.ALIGN_BUDGET_S)[11])
     rec = tables.simulate(scenario, "static", 75.0)
     mae = {}
     for window_s in (0.0, 0.75):

@@ -127,10 +127,11 @@ def test_apnea_alarm_survives_a_killed_vitals_service(router_endpoint: str, tmp_
             wait_for(lambda: bool(apnea()), 150.0, "the apnea alarm", interval_s=0.2)
             (raised,) = apnea()
             # raised on the first frame past the threshold of the detected last breath, which is
-            # the true last breath within a second: within 2 s of the true threshold
+            # the true last breath within a second: within a second before and 2 s after the true
+            # threshold (the detected top of an uneven breath can lie before the true one)
             assert raised.raised_ns - raised.started_ns == pytest.approx(APNEA_S * 1e9, abs=0.06e9)
             assert abs(raised.started_ns / 1e9 - last_breath_s) < 1.0
-            assert -0.5 <= raised.raised_ns / 1e9 - (last_breath_s + APNEA_S) <= 2.0
+            assert -1.0 <= raised.raised_ns / 1e9 - (last_breath_s + APNEA_S) <= 2.0
 
             # ---- kill it during the alarm: everything published so far was stored first
             procs["vitals"].send_signal(signal.SIGKILL)

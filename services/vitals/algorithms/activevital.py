@@ -234,7 +234,8 @@ class ActiveVital:
        55-80 bpm, so its gates there are high and from 80 bpm on lower (by at most 3 dB).
     8. Respiration: ``Δφ`` integrated back to displacement (cumsum), band-passed 0.1–0.6 Hz in the
        frequency domain, breath peaks by ``find_peaks`` (distance 0.6 / f_r, prominence 0.3 IQR,
-       parabolic refinement) [A]; ``BR = 60 (K-1) / (t_K - t_1)`` [P]. With the arm's poses
+       parabolic refinement), each then moved to the top of the 0.08-1.0 Hz displacement within a
+       quarter breath (``breath_peak_refine_band_hz``) [A]; ``BR = 60 (K-1) / (t_K - t_1)`` [P]. With the arm's poses
        (``ego_toward_m``), the mount's own slow motion toward the chest is subtracted first [A]
        (:mod:`..dsp.egomotion`; the paper's chain has no such step).
     9. With the radar board's IMU (``mount_toward_m``: the mount's path along the boresight rebuilt from
@@ -299,6 +300,23 @@ class ActiveVital:
     development seeds 1000, 1100, 1800 and 1900 (12 subjects x 16 windows per paradigm, every window;
     tau 3, 4, 5, 6, 8, none, r 3 / 6 / 10), checked on 1910 and 1920 (docs/results.md); ``python -m
     activevital.benchmarks.heart_dev --variant heart_hampel_threshold=3`` gives a seed's before and after."""
+    breath_peak_refine_band_hz: tuple[float, float] | None = (0.08, 1.0)
+    """[Hz] step 8: each breath peak found on the 0.1-0.6 Hz band moves to the top of the displacement in
+    this wider band within a quarter breath (at most 1 s); None leaves the peaks where the narrow band put
+    them [A, V]. The narrow band rounds each breath's top toward its middle, by an amount that follows
+    the breath's shape: on the simulator's breathing alone (Tobin et al. 1988's variability) the peaks
+    fall 0.31 s early with a spread of 0.12 s from breath to breath, after the refinement 0.22 s with
+    0.05 s (0.06 s and 0.1 s with a 4 Hz top, where noise and the heart come in; ``tests/test_vitals_dsp.py``).
+    The spread is what the breath intervals feel. BI MAE every window, static / active (SIMULATED,
+    development seeds 1000 and 1100, 12 subjects x 75 s each; chosen on them among 0.8 / 1.0 / 1.2 /
+    1.5 Hz tops and 0.5 / 1.0 s / a quarter-breath radius, with
+    ``breath_peak_refine_max_mount_m``): 0.343 / 0.480 -> 0.295 / 0.346 s and 0.177 / 0.129 -> 0.125 /
+    0.083 s; checked on 1980: 0.210 / 0.183 -> 0.147 / 0.123 s (docs/results.md)."""
+    breath_peak_refine_max_mount_m: float = 1e-3
+    """[m] step 8: a window in which the arm's poses show the mount moving more than this toward or away
+    from the chest (peak to peak) keeps its narrow-band peaks: the ego-motion correction takes out the
+    mount's move only below 0.6 Hz, and in the refinement's wider band the rest of the move would set
+    the tops (``tests/test_vitals_egomotion.py``: BI 0.16 s with it, 0.33 s without) [A]"""
     breath_max_order: int = 3
     """[-] highest respiration harmonic order that invalidates a heart line on it [A, V]"""
     breath_tolerance_hz: float = 0.08
@@ -341,7 +359,14 @@ class ActiveVital:
             _, breathing_m = self._front_end(
                 phase + turn, None if bin_signal is None else bin_signal * np.exp(1j * turn), wavelength_m
             )
-        br, br_quality, peaks, breath_mm, breath_hz = breath_branch(breathing_m, fs_hz, p)
+        refine = self.breath_peak_refine_band_hz
+        if ego_toward_m is not None and np.ptp(ego_toward_m) > self.breath_peak_refine_max_mount_m:
+            # the slow ego-motion taken out above stops at its cut-off: above it, in the wider band,
+            # the mount's move is still there, and the refinement would chase it
+            refine = None
+        br, br_quality, peaks, breath_mm, breath_hz = breath_branch(
+            breathing_m, fs_hz, p, refine_band_hz=refine
+        )
         heart_m = toward_m
         heart_tau = self.heart_hampel_threshold
         if mount_toward_m is not None:

@@ -7,7 +7,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..dsp.peaks import breath_intervals, breath_peak_times, rate_from_peaks
+from ..dsp.peaks import breath_intervals, breath_peak_times, rate_from_peaks, refine_peak_times
 from ..dsp.spectrum import (
     CentroidMode,
     band_limited_waveform,
@@ -169,13 +169,23 @@ def band_within_nyquist(band: tuple[float, float], fs_hz: float) -> tuple[float,
 
 
 def breath_branch(
-    toward_m: np.ndarray, fs_hz: float, params: ChainParams, *, count_peaks: bool = True
+    toward_m: np.ndarray,
+    fs_hz: float,
+    params: ChainParams,
+    *,
+    count_peaks: bool = True,
+    refine_band_hz: tuple[float, float] | None = None,
+    refine_radius_s: float = 1.0,
+    refine_period_fraction: float = 0.25,
 ) -> tuple[float | None, float | None, np.ndarray, np.ndarray, float | None]:
     """Respiration from chest displacement toward the radar [A except the BR formula, P].
 
     Band-pass the displacement to the respiration band, take the strongest spectral line (parabolic
     refinement) as the breathing frequency, find the breath peaks with a distance set by it, and
     compute BR from the peaks (``60 (K-1) / (t_K - t_1)``) when ``count_peaks``, else from the line.
+    With ``refine_band_hz`` each peak then moves to the top of the displacement band-passed to that
+    wider band within ``min(refine_radius_s, refine_period_fraction / breathing frequency)``
+    (:func:`~..dsp.peaks.refine_peak_times`), before the rate is counted [A].
 
     Returns
     -------
@@ -198,6 +208,11 @@ def breath_branch(
         prominence_iqr=params.peak_prominence_iqr,
         max_breath_hz=high,
     )
+    if refine_band_hz is not None and peaks.size:
+        wide = band_limited_waveform(toward_m, fs_hz, *band_within_nyquist(refine_band_hz, fs_hz))
+        peaks = refine_peak_times(
+            wide, fs_hz, peaks, min(refine_radius_s, refine_period_fraction / breath_hz)
+        )
     br = rate_from_peaks(peaks) if count_peaks else 60.0 * breath_hz
     return br, quality, peaks, breath * 1e3, breath_hz
 

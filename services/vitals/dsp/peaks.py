@@ -7,7 +7,7 @@ from scipy.signal import find_peaks
 
 from .spectrum import parabolic_peak
 
-__all__ = ["breath_intervals", "breath_peak_times", "rate_from_peaks"]
+__all__ = ["breath_intervals", "breath_peak_times", "rate_from_peaks", "refine_peak_times"]
 
 
 def breath_peak_times(
@@ -61,6 +61,54 @@ def breath_peak_times(
     indices, _ = find_peaks(waveform, distance=distance, prominence=prominence if prominence > 0 else None)
     refined = [parabolic_peak(waveform, int(i))[0] for i in indices]
     return np.asarray(refined, dtype=np.float64) / fs
+
+
+def refine_peak_times(
+    waveform: np.ndarray, fs: float, peak_times_s: np.ndarray, radius_s: float
+) -> np.ndarray:
+    """Each peak moved to the highest sample of ``waveform`` within ``radius_s`` of it, refined by a
+    parabola through its three samples [A].
+
+    For peaks found on a narrow band-pass of a breath, refined on a wider one: the narrow band keeps the
+    search safe from noise, but it rounds an uneven breath's top toward the breath's middle, and the
+    wider band puts the top back where the chest turned.
+
+    Parameters
+    ----------
+    waveform : numpy.ndarray
+        Real, shape (M,): the waveform the peaks are refined on, sampled as the one they were found on.
+    fs : float
+        Sample rate [Hz].
+    peak_times_s : numpy.ndarray
+        [s from the first sample], increasing.
+    radius_s : float
+        [s] how far a peak may move, >= 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        [s], float64, one per input peak (a peak whose search window holds fewer than three samples
+        stays where it was).
+    """
+    if not fs > 0:
+        raise ValueError(f"fs must be positive, got {fs}")
+    if not radius_s >= 0:
+        raise ValueError(f"radius_s must be >= 0, got {radius_s}")
+    waveform = np.asarray(waveform, dtype=np.float64)
+    if waveform.ndim != 1:
+        raise ValueError(f"waveform must be 1-D, got shape {waveform.shape}")
+    radius = round(float(radius_s) * fs)
+    out = []
+    for t in np.asarray(peak_times_s, dtype=np.float64):
+        i = round(float(t) * fs)
+        # the first and last samples are left out: a top there is the window's edge, not the chest's
+        start, stop = max(1, i - radius), min(waveform.size - 1, i + radius + 1)
+        if stop - start < 3:
+            out.append(float(t))
+            continue
+        j = start + int(np.argmax(waveform[start:stop]))
+        out.append(parabolic_peak(waveform, j)[0] / fs)
+    return np.asarray(out, dtype=np.float64)
 
 
 def breath_intervals(peak_times_s: np.ndarray) -> np.ndarray:
