@@ -104,9 +104,13 @@ def breath_interval_cv(displacement_mm: np.ndarray, fs_hz: float) -> float | Non
     """Spread of the breath intervals (std / mean) that our chain's breathing branch finds in a stretch,
     as ``activevital evaluate --windows`` reports it per window; None with fewer than three intervals."""
     from activevital.evaluation.protocol import interval_spread
+    from activevital.services.vitals.algorithms import ActiveVital
     from activevital.services.vitals.algorithms.base import ChainParams, breath_branch
 
-    _, _, peaks_s, _, _ = breath_branch(np.asarray(displacement_mm) * 1e-3, fs_hz, ChainParams())
+    refine = ActiveVital().breath_peak_refine_band_hz  # our chain's peaks, refined as it refines them
+    _, _, peaks_s, _, _ = breath_branch(
+        np.asarray(displacement_mm) * 1e-3, fs_hz, ChainParams(), refine_band_hz=refine
+    )
     return interval_spread(np.diff(np.asarray(peaks_s, dtype=np.float64)))
 
 
