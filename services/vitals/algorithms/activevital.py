@@ -306,7 +306,8 @@ class ActiveVital:
     them [A, V]. The narrow band rounds each breath's top toward its middle, by an amount that follows
     the breath's shape: on the simulator's breathing alone (Tobin et al. 1988's variability) the peaks
     fall 0.31 s early with a spread of 0.12 s from breath to breath, after the refinement 0.22 s with
-    0.05 s (0.06 s and 0.1 s with a 4 Hz top, where noise and the heart come in; ``tests/test_vitals_dsp.py``).
+    0.05 s (with a 4 Hz top 0.10 s with 0.10 s, and on radar data the heart and noise come in;
+    ``tests/test_vitals_dsp.py``).
     The spread is what the breath intervals feel. BI MAE every window, static / active (SIMULATED,
     development seeds 1000 and 1100, 12 subjects x 75 s each; chosen on them among 0.8 / 1.0 / 1.2 /
     1.5 Hz tops and 0.5 / 1.0 s / a quarter-breath radius, with
