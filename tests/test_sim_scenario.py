@@ -132,13 +132,17 @@ def test_breath_to_breath_variability_is_drawn_from_tobin_1988_on_a_stream_of_it
         assert values.min() >= low and values.max() <= high
         assert np.median(values) == pytest.approx(0.5 * (low + high), abs=0.1 * (high - low))
     assert np.corrcoef(rate_cv, depth_cv)[0, 1] == pytest.approx(0.0, abs=0.2)  # drawn independently
-    # The variability's own stream: the rest of each subject is what the main stream alone gives, so a
-    # breathing rate or heart drawn before it came in is drawn the same now
+    # The variability's own stream: the main stream gives each subject exactly its other draws (13
+    # uniforms, the breathing rate's normal, its scenario seed), so the second subject's first draw is
+    # what the main stream alone puts there; drawn from the main stream, it would move
     main = np.random.default_rng([12, 0x5CE7])
+    main.uniform(size=4)  # chest x, y, z and yaw
+    main.normal()  # breathing rate
+    main.uniform(size=7 + 5 + 3)  # breathing, heart, sway and movements
+    main.integers(0, 2**31)  # the first subject's scenario seed
     chest_x_low, chest_x_high = RANDOM_RANGES["chest_position_m.x"]
-    assert random_scenarios(1, seed=12)[0].subject.chest_position_m[0] == pytest.approx(
-        main.uniform(chest_x_low, chest_x_high)
-    )
+    second = random_scenarios(2, seed=12)[1].subject.chest_position_m[0]
+    assert second == pytest.approx(chest_x_low + (chest_x_high - chest_x_low) * main.uniform())
 
 
 def test_breathing_rate_priors_of_the_paper_set_and_the_fast_stress_set():
