@@ -107,9 +107,14 @@ def breath_interval_cv(displacement_mm: np.ndarray, fs_hz: float) -> float | Non
     from activevital.services.vitals.algorithms import ActiveVital
     from activevital.services.vitals.algorithms.base import ChainParams, breath_branch
 
-    refine = ActiveVital().breath_peak_refine_band_hz  # our chain's peaks, refined as it refines them
+    ours = ActiveVital()  # our chain's peaks, found and refined as it finds and refines them
     _, _, peaks_s, _, _ = breath_branch(
-        np.asarray(displacement_mm) * 1e-3, fs_hz, ChainParams(), refine_band_hz=refine
+        np.asarray(displacement_mm) * 1e-3,
+        fs_hz,
+        ChainParams(),
+        refine_band_hz=ours.breath_peak_refine_band_hz,
+        close_distance_factor=ours.breath_close_distance_factor,
+        close_prominence_ratio=ours.breath_close_prominence_ratio,
     )
     return interval_spread(np.diff(np.asarray(peaks_s, dtype=np.float64)))
 

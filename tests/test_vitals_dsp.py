@@ -153,6 +153,39 @@ def test_breath_peaks_return_jittered_intervals() -> None:
     assert rate_from_peaks(found[:1]) is None
 
 
+def test_close_pass_counts_a_short_deep_breath_and_not_a_ripple_on_a_long_exhale() -> None:
+    # An uneven rhythm (ActiveVital.breath_close_distance_factor): one breath of 0.5 periods, as deep as
+    # the others, which the usual 0.6-period distance skips; and a long 9 s breath whose exhale carries
+    # a ripple 2.5 s after its top (prominence 0.5 against the breaths' 2), which the usual distance
+    # skips, a short distance alone counts as a breath and the close pass does not (too shallow).
+    fs = 20.0
+    intervals = np.array([4.0, 4.4, 2.1, 4.3, 9.0, 4.0, 4.2])
+    peaks_true = 1.5 + np.concatenate(([0.0], np.cumsum(intervals)))
+    t = np.arange(int(40 * fs)) / fs
+    cycle = np.interp(t, peaks_true, np.arange(peaks_true.size), left=np.nan, right=np.nan)
+    waveform = np.where(np.isfinite(cycle), np.cos(2 * np.pi * np.nan_to_num(cycle)), 0.0)
+    ripple_s = peaks_true[4] + 2.5
+    waveform = waveform + np.exp(-0.5 * ((t - ripple_s) / 0.3) ** 2)
+    breath_hz = 1.0 / float(np.median(intervals))
+    inside = (peaks_true[0] - 0.5, peaks_true[-1] + 0.5)
+
+    def found(**kw: float | None) -> np.ndarray:
+        peaks = breath_peak_times(waveform, fs, breath_hz, **kw)  # type: ignore[arg-type]
+        return peaks[(peaks > inside[0]) & (peaks < inside[1])]
+
+    usual = found()
+    # one of the short breath's two peaks is missing
+    assert usual.size == peaks_true.size - 1
+    assert sum(np.min(np.abs(usual - p)) < 0.1 for p in peaks_true[2:4]) == 1
+    assert np.min(np.abs(usual - ripple_s)) > 1.0
+    short_only = found(distance_factor=0.3)
+    assert np.min(np.abs(short_only - ripple_s)) < 0.3  # the ripple counted as a breath
+    close = found(close_distance_factor=0.3, close_prominence_ratio=0.5)
+    np.testing.assert_allclose(close, peaks_true, atol=0.03)
+    with pytest.raises(ValueError, match="close_distance_factor"):
+        found(close_distance_factor=0.8)
+
+
 def test_range_gate_from_depth_and_default() -> None:
     assert range_gate(0.025, 65, depth_m=1.0) == (34, 50)  # [0.85, 1.25] m
     assert range_gate(0.025, 65, depth_m=None) == (6, 64)

@@ -234,7 +234,8 @@ class ActiveVital:
        55-80 bpm, so its gates there are high and from 80 bpm on lower (by at most 3 dB).
     8. Respiration: ``Δφ`` integrated back to displacement (cumsum), band-passed 0.1–0.6 Hz in the
        frequency domain, breath peaks by ``find_peaks`` (distance 0.6 / f_r, prominence 0.3 IQR,
-       parabolic refinement), each then moved to the top of the 0.08-1.0 Hz displacement within a
+       parabolic refinement; closer ones down to 0.3 / f_r when as prominent as half the median breath,
+       ``breath_close_distance_factor``), each then moved to the top of the 0.08-1.0 Hz displacement within a
        quarter breath (``breath_peak_refine_band_hz``) [A]; ``BR = 60 (K-1) / (t_K - t_1)`` [P]. With the arm's poses
        (``ego_toward_m``), the mount's own slow motion toward the chest is subtracted first [A]
        (:mod:`..dsp.egomotion`; the paper's chain has no such step).
@@ -313,6 +314,20 @@ class ActiveVital:
     1.5 Hz tops and 0.5 / 1.0 s / a quarter-breath radius, with
     ``breath_peak_refine_max_mount_m``): 0.343 / 0.480 -> 0.295 / 0.346 s and 0.177 / 0.129 -> 0.125 /
     0.083 s; checked on 1980: 0.210 / 0.183 -> 0.147 / 0.123 s (docs/results.md)."""
+    breath_close_distance_factor: float | None = 0.3
+    """[-] step 8: breath peaks closer than the usual 0.6 periods, down to this fraction of the period,
+    count when their prominence reaches ``breath_close_prominence_ratio`` times the median of the
+    others (:func:`~..dsp.peaks.breath_peak_times`); None: the usual distance only [A, V]. On Tobin et
+    al. 1988's uneven breaths the usual distance skipped short breaths (dev 1001: 8 true peaks in 7 of the
+    statistics table's 30 recordings, intervals of 1.7-2.1 s in a 4.6 s rhythm), while a shorter
+    distance alone added ripples on long exhales to the breath intervals. SIMULATED, every window:
+    the statistics table's BR MAE on dev 1001 0.79 -> 0.29 /min with BI MAE static / active on dev 1000
+    0.295 / 0.346 -> 0.295 / 0.345 s and 1100 0.125 / 0.083 unchanged (distance 0.35 alone: 0.30 /min,
+    BI on 1000 0.355 / 0.389 s); the same from 0.2 to 0.35 periods and ratios 0.3-0.7; checked on dev
+    1981 (statistics) and 1980 (BI): docs/results.md."""
+    breath_close_prominence_ratio: float = 0.5
+    """[-] step 8: prominence a close breath peak needs, as a fraction of the median prominence of the
+    breaths found at the usual distance [A, V]"""
     breath_peak_refine_max_mount_m: float = 1e-3
     """[m] step 8: a window in which the arm's poses show the mount moving more than this toward or away
     from the chest (peak to peak) keeps its narrow-band peaks: the ego-motion correction takes out the
@@ -366,7 +381,12 @@ class ActiveVital:
             # the mount's move is still there, and the refinement would chase it
             refine = None
         br, br_quality, peaks, breath_mm, breath_hz = breath_branch(
-            breathing_m, fs_hz, p, refine_band_hz=refine
+            breathing_m,
+            fs_hz,
+            p,
+            refine_band_hz=refine,
+            close_distance_factor=self.breath_close_distance_factor,
+            close_prominence_ratio=self.breath_close_prominence_ratio,
         )
         heart_m = toward_m
         heart_tau = self.heart_hampel_threshold

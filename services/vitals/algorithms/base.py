@@ -177,6 +177,8 @@ def breath_branch(
     refine_band_hz: tuple[float, float] | None = None,
     refine_radius_s: float = 1.0,
     refine_period_fraction: float = 0.25,
+    close_distance_factor: float | None = None,
+    close_prominence_ratio: float = 0.5,
 ) -> tuple[float | None, float | None, np.ndarray, np.ndarray, float | None]:
     """Respiration from chest displacement toward the radar [A except the BR formula, P].
 
@@ -185,7 +187,9 @@ def breath_branch(
     compute BR from the peaks (``60 (K-1) / (t_K - t_1)``) when ``count_peaks``, else from the line.
     With ``refine_band_hz`` each peak then moves to the top of the displacement band-passed to that
     wider band within ``min(refine_radius_s, refine_period_fraction / breathing frequency)``
-    (:func:`~..dsp.peaks.refine_peak_times`), before the rate is counted [A].
+    (:func:`~..dsp.peaks.refine_peak_times`), before the rate is counted [A]. ``close_distance_factor``
+    and ``close_prominence_ratio`` admit deep breaths closer than the usual distance
+    (:func:`~..dsp.peaks.breath_peak_times`); two peaks the refinement put on the same top count once.
 
     Returns
     -------
@@ -207,12 +211,16 @@ def breath_branch(
         distance_factor=params.peak_distance_factor,
         prominence_iqr=params.peak_prominence_iqr,
         max_breath_hz=high,
+        close_distance_factor=close_distance_factor,
+        close_prominence_ratio=close_prominence_ratio,
     )
     if refine_band_hz is not None and peaks.size:
         wide = band_limited_waveform(toward_m, fs_hz, *band_within_nyquist(refine_band_hz, fs_hz))
         peaks = refine_peak_times(
             wide, fs_hz, peaks, min(refine_radius_s, refine_period_fraction / breath_hz)
         )
+        # close peaks may share a top of the wider band: one breath
+        peaks = peaks[np.concatenate(([True], np.diff(peaks) > 1.0 / fs_hz))]
     br = rate_from_peaks(peaks) if count_peaks else 60.0 * breath_hz
     return br, quality, peaks, breath * 1e3, breath_hz
 

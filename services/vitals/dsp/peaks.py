@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import find_peaks
+from scipy.signal import find_peaks, peak_prominences
 
 from .spectrum import parabolic_peak
 
@@ -18,12 +18,22 @@ def breath_peak_times(
     distance_factor: float = 0.6,
     prominence_iqr: float = 0.3,
     max_breath_hz: float = 0.6,
+    close_distance_factor: float | None = None,
+    close_prominence_ratio: float = 0.5,
 ) -> np.ndarray:
     """Times of the maxima of a respiration waveform [s from the first sample] [P, A].
 
     ``scipy.signal.find_peaks`` with a minimum distance of ``distance_factor / breath_hz`` and a
     minimum prominence of ``prominence_iqr`` times the waveform's inter-quartile range [A]; each peak is
     refined by a parabola through its three samples [A].
+
+    With ``close_distance_factor`` a second pass admits peaks down to that fraction of the period
+    apart, when their prominence reaches ``close_prominence_ratio`` times the median prominence of the
+    first pass's peaks; of two peaks closer than that the higher stays [A]. An uneven rhythm has short
+    breaths that the first pass's distance skips (an interval of 0.55 periods lies 1.4 standard
+    deviations below the mean at the largest of Tobin et al. 1988's interval CVs, 0.32), while a ripple on a long exhale, which
+    a short distance alone would count, rises far less than a breath. That a short breath is about as
+    deep as the others is our assumption: the simulator draws depth and interval independently.
 
     Parameters
     ----------
@@ -41,6 +51,10 @@ def breath_peak_times(
     max_breath_hz : float
         Highest breathing frequency considered [Hz] (the distance never falls below its period times
         ``distance_factor``).
+    close_distance_factor : float, optional
+        Shortest distance of the second pass as a fraction of the breath period [-]; None: one pass.
+    close_prominence_ratio : float
+        Prominence a second-pass peak needs, as a fraction of the first pass's median prominence [-].
 
     Returns
     -------
@@ -58,7 +72,28 @@ def breath_peak_times(
     distance = max(1, int(distance_factor * fs / rate))
     q75, q25 = np.percentile(waveform, [75.0, 25.0])
     prominence = prominence_iqr * (q75 - q25)
-    indices, _ = find_peaks(waveform, distance=distance, prominence=prominence if prominence > 0 else None)
+    indices, props = find_peaks(
+        waveform, distance=distance, prominence=prominence if prominence > 0 else None
+    )
+    if close_distance_factor is not None and indices.size:
+        if not 0 < close_distance_factor <= distance_factor:
+            raise ValueError(
+                f"close_distance_factor must be in (0, distance_factor], got {close_distance_factor}"
+            )
+        prominences = (
+            props["prominences"] if "prominences" in props else peak_prominences(waveform, indices)[0]
+        )
+        close = max(1, int(close_distance_factor * fs / rate))
+        deep = max(prominence, close_prominence_ratio * float(np.median(prominences)))
+        extra, _ = find_peaks(waveform, distance=close, prominence=deep if deep > 0 else None)
+        kept: list[int] = []
+        for i in np.union1d(indices, extra):
+            if kept and i - kept[-1] < close:
+                if waveform[i] > waveform[kept[-1]]:
+                    kept[-1] = int(i)
+                continue
+            kept.append(int(i))
+        indices = np.asarray(kept, dtype=np.intp)
     refined = [parabolic_peak(waveform, int(i))[0] for i in indices]
     return np.asarray(refined, dtype=np.float64) / fs
 
