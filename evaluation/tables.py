@@ -335,16 +335,28 @@ def _heart_free_task(args: tuple[Any, ...]) -> list[dict[str, Any]]:
     return out
 
 
+def window_reference(truths: list[Any], start_ns: int, end_ns: int) -> tuple[float | None, float | None]:
+    """True (HR [bpm], BR [/min]) of the span ``[start_ns, end_ns]``: 60 over the mean beat interval,
+    and ``60 (K-1) / (t_K - t_1)`` over the K true breath peaks in it, as the chain counts its own; None
+    with fewer than three beats or breaths. The reference of an estimate is the span of its own window:
+    a breath after the window's end is one the chain could not see."""
+    beats = np.array([b for t in truths for b in t.beat_times_ns if start_ns <= b <= end_ns]) / 1e9
+    peaks = np.array([p for t in truths for p in t.breath_peak_times_ns if start_ns <= p <= end_ns]) / 1e9
+    true_hr = 60.0 / float(np.mean(np.diff(beats))) if beats.size > 2 else None
+    true_br = 60.0 * (peaks.size - 1) / float(peaks[-1] - peaks[0]) if peaks.size > 2 else None
+    return true_hr, true_br
+
+
 def _stats_task(args: tuple[Scenario, float]) -> dict[str, Any]:
     scenario, settle_s = args
     rec = simulate(scenario, "active", settle_s + STATS_RECORD_S)
     estimates = run_chain(rec, "activevital", window_s=STATS_RECORD_S)
     last = estimates[-1] if estimates else None
-    start = rec.frames[-1].header.stamp_ns - round(STATS_RECORD_S * 1e9)
-    beats = np.array([b for t in rec.truths for b in t.beat_times_ns if b >= start]) / 1e9
-    peaks = np.array([p for t in rec.truths for p in t.breath_peak_times_ns if p >= start]) / 1e9
-    true_hr = 60.0 / float(np.mean(np.diff(beats))) if beats.size > 2 else None
-    true_br = 60.0 * (peaks.size - 1) / float(peaks[-1] - peaks[0]) if peaks.size > 2 else None
+    if last is not None:  # the reference over the window the estimate saw
+        true_hr, true_br = window_reference(rec.truths, last.window_start_ns, last.window_end_ns)
+    else:
+        end = rec.frames[-1].header.stamp_ns
+        true_hr, true_br = window_reference(rec.truths, end - round(STATS_RECORD_S * 1e9), end)
     return {
         "subject": scenario.name,
         "hr_bpm": last.hr_ungated_bpm if last else None,

@@ -240,3 +240,21 @@ def test_paired_rows_compare_the_same_subjects_scored_as_the_tables_score_them()
     assert lo <= row["hr_mae_difference_bpm"] <= hi
     assert row["reference_lower_shown"] == (lo > 0)
     assert tables.paired_rows(results, ["activevital"]) == []  # nothing to compare with
+
+
+def test_the_statistics_reference_is_the_span_of_the_estimates_own_window() -> None:
+    # Breaths every 4 s from 1 s, one at 25.5 s after a window that ends at 25 s; beats every 0.8 s.
+    from types import SimpleNamespace
+
+    ns = 1_000_000_000
+    breaths = [round(b * ns) for b in (1.0, 5.0, 9.0, 13.0, 17.0, 21.0, 25.5)]
+    beats = [round(0.8 * k * ns) for k in range(40)]
+    truths = [
+        SimpleNamespace(breath_peak_times_ns=breaths[:3], beat_times_ns=beats[:20]),
+        SimpleNamespace(breath_peak_times_ns=breaths[3:], beat_times_ns=beats[20:]),
+    ]
+    hr, br = tables.window_reference(truths, 0, 25 * ns)
+    assert br == pytest.approx(15.0) and hr == pytest.approx(75.0)
+    # the breath after the window would have been counted by a span that runs on past it
+    assert tables.window_reference(truths, 0, 26 * ns)[1] == pytest.approx(60.0 * 6 / 24.5)
+    assert tables.window_reference(truths, 0, 6 * ns) == (pytest.approx(75.0), None)
