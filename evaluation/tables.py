@@ -21,7 +21,9 @@ window of every method with its ungated estimate (the paper-comparable figure); 
 Also measured: the share of heart-free control windows (the same subjects with the heart removed,
 ``heart.present = false``; static over every window, active from the first hold, as the gates are
 calibrated) that pass each method's gate; the statistics table (the paper's
-Table 4: 30 recordings of 25 s in the active paradigm, our method, every recording scored); and the
+Table 4: 30 recordings of 25 s in the active paradigm, our method, every recording with three true
+breaths or more in its window scored against the true rates over that window's span,
+:func:`window_reference`); and the
 fast-breathing stress set (20-26 /min), reported without a target. Everything here is simulated and
 labelled with its seeds; report seeds (:mod:`activevital.evaluation.seeds`) are the default.
 """

@@ -39,7 +39,7 @@ development seeds 1000, 1100, 1800, 1900, 1910 and 1920, each scored under the g
 (docs/results.md)."""
 
 HR_QUALITY_THRESHOLDS: dict[str, tuple[float, ...]] = {
-    "activevital": (-2.9, -2.5, -5.8, -6.1),
+    "activevital": (-2.9, -2.4, -5.8, -6.1),
     "activevital-paper": (11.6, 11.6, 11.6, 10.0),
     "second-order-de": (-6.4, -6.5, -7.6, -8.9),
     "bandpass": (17.4, 16.5, 14.2, 17.2),
@@ -56,12 +56,12 @@ than :data:`~activevital.evaluation.gates.MIN_BAND_WINDOWS` such windows takes t
 band, and none lies more than :data:`~activevital.evaluation.gates.BAND_FLOOR_BELOW_DB` below that one;
 rounded up to 0.1 dB. The arm's is the same over the active windows. Calibrated by
 ``activevital bench gates --workers 2 --json`` (SIMULATED, development seeds 1000, 1100, 1800, 1900,
-1910 and 1920 pooled, 16 subjects each x 75 s per paradigm, 681 s; on the simulator and chain of the
-twenty-fourth report run). Ours: the static 90th percentiles per band -2.99 / -2.51 / -5.90 / -8.76 dB
-over 430 / 1265 / 424 / 108 windows, -3.12 over every band, so the fastest band's gate is the floor,
--6.1; on the arm -5.96 / -5.35 / -6.21 / -10.55 over 385 / 1207 / 572 / 246 windows, -5.84 over every
+1910 and 1920 pooled, 16 subjects each x 75 s per paradigm, 534 s; on the simulator and chain of the
+twenty-fifth report run). Ours: the static 90th percentiles per band -3.00 / -2.49 / -5.90 / -8.76 dB
+over 431 / 1263 / 424 / 108 windows, -3.11 over every band, so the fastest band's gate is the floor,
+-6.1; on the arm -5.94 / -5.36 / -6.21 / -10.55 over 390 / 1207 / 572 / 246 windows, -5.84 over every
 band, the fastest band -8.8. A seed's draw of 16 subjects passes 4.5-11.8 % of ours on a fixed mount
-and 5.2-16.8 % on the arm under the gates of the other five (the JSON's ``held_out``; 2.4-14.5 % on the
+and 5.2-16.6 % on the arm under the gates of the other five (the JSON's ``held_out``; 2.4-14.5 % on the
 simulator before the twenty-third run). The figures differ in kind:
 ``activevital`` and ``second-order-de`` report an autocorrelation confidence (r = 0.5 is 0 dB), ``ti``
 TI's energy ratio, the others a spectral peak-to-floor ratio. The pipeline setting
