@@ -883,7 +883,8 @@ def _figures(
         ax.set_xlabel("time [s]")
     axes[0].set_ylabel("HR [bpm]")
     axes[0].legend(fontsize=7)
-    fig.suptitle("SIMULATED: HR estimates against truth per window")
+    seed_text = f", seed {seeds['subjects']}" if seeds and "subjects" in seeds else ""
+    fig.suptitle(f"SIMULATED{seed_text}: HR estimates against truth per window")
     fig.tight_layout()
     paths.append(out_dir / "fig7_hr_windows.png")
     fig.savefig(paths[-1], dpi=110)
@@ -902,15 +903,18 @@ def _figures(
         if errors.size:
             axes[0].hist(errors, bins=12, alpha=0.6, color=color, label=name.upper())
             axes[1].plot(errors, np.arange(1, errors.size + 1) / errors.size, color=color, label=name.upper())
-    axes[0].set_xlabel("absolute error [bpm]")
+    for ax in axes:
+        ax.set_xlabel("absolute error [HR: bpm, BR: /min]")
     axes[0].set_ylabel("recordings")
-    axes[1].set_xlabel("absolute error [bpm]")
     axes[1].set_ylabel("CDF")
     for ax in axes:
         if ax.get_legend_handles_labels()[0]:  # no valid recording, nothing to label
             ax.legend()
+    with_reference = sum(1 for s in stats if s["true_br_bpm"] is not None)
+    seed_text = f", seed {seeds['statistics']}" if seeds and "statistics" in seeds else ""
     fig.suptitle(
-        f"SIMULATED: {len(stats)} recordings x {STATS_RECORD_S:g} s, active paradigm, our method (every one)"
+        f"SIMULATED{seed_text}: {len(stats)} recordings x {STATS_RECORD_S:g} s, active paradigm, our method, "
+        f"every window ({with_reference} with a breathing reference)"
     )
     fig.tight_layout()
     paths.append(out_dir / "fig9_error_distribution.png")
