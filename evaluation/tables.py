@@ -913,8 +913,8 @@ def _figures(
     with_reference = sum(1 for s in stats if s["true_br_bpm"] is not None)
     seed_text = f", seed {seeds['statistics']}" if seeds and "statistics" in seeds else ""
     fig.suptitle(
-        f"SIMULATED{seed_text}: {len(stats)} recordings x {STATS_RECORD_S:g} s, active paradigm, our method, "
-        f"every window ({with_reference} with a breathing reference)"
+        f"SIMULATED{seed_text}: {len(stats)} recordings x {STATS_RECORD_S:g} s, active paradigm, our method\n"
+        f"every recording's last window ({with_reference} with a breathing reference)"
     )
     fig.tight_layout()
     paths.append(out_dir / "fig9_error_distribution.png")
