@@ -47,12 +47,15 @@ def synth_cube(
     snr_db: float = 20.0,
     seed: int = 0,
     start_s: float = 0.0,
+    movement: tuple[float, float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """ADC cube (frames, rx, chirps, samples) int16 of a point target at ``range_m`` plus clutter.
 
     The chest moves toward the radar by ``breath_pp_m/2 cos(2 pi f_r t)`` (breath peaks at t = k / f_r)
     and ``heart_pp_m/2 cos(2 pi f_h t)``. Noise is set so that the chest bin of the chirp-averaged,
     Hann-windowed range profile has ``snr_db`` per receiver: SNR = A^2 N C / (6 sigma^2).
+    ``movement`` (start [s], duration [s], amplitude [m]): a body movement, the chest stepping toward the
+    radar by the amplitude along a raised cosine, as the simulator's movements do.
     Returns the cube and the frame stamps [ns].
     """
     rng = np.random.default_rng(seed)
@@ -68,6 +71,10 @@ def synth_cube(
         - 0.5 * breath_pp_m * np.cos(2 * np.pi * BREATH_HZ * t)
         - 0.5 * heart_pp_m * np.cos(2 * np.pi * HEART_HZ * t)
     )
+    if movement is not None:
+        begin, length, amplitude_m = movement
+        progress = np.clip((t - begin) / length, 0.0, 1.0)
+        chest = chest - amplitude_m * 0.5 * (1.0 - np.cos(np.pi * progress))
     rx_phase = np.array([0.0, 0.9, 1.8])[None, :, None]
     amplitude = 1.0
 
@@ -130,6 +137,29 @@ def test_hr_and_br_of_a_point_target_at_one_metre(recording) -> None:
         assert 4.0 < np.ptp(waveform.breath_mm[40:-40]) < 6.0  # 5 mm peak to peak
     assert pipeline.counters["frames"] == 800
     assert pipeline.counters["windows"] == len(out)
+
+
+@pytest.mark.parametrize("refuses_hr", [False, True])
+def test_body_motion_refuses_the_breathing_rate_and_leaves_the_heart_rate_to_its_gate(refuses_hr) -> None:
+    # A 10 mm step of the chest in 0.5 s at 30 s: the windows holding it are flagged "motion" and their
+    # BR refused (a step reads as half a breath); their HR is judged by the HR's own quality gate, unless
+    # the setting refuses it too.
+    config = make_config()
+    adc, stamps = synth_cube(config, 46.0, movement=(30.0, 0.5, 10e-3))
+    pipeline = VitalsPipeline(VitalsSettings(body_motion_refuses_hr=refuses_hr))
+    pipeline.set_config(config)
+    out = [e for e, _ in run(pipeline, frames_of(config, adc, stamps))]
+    moved = [e for e in out if e.window_start_ns <= 30.5e9 and e.window_end_ns >= 30.0e9]
+    still = [e for e in out if e.window_end_ns < 30.0e9]
+    assert moved and still and all("motion" in e.flags for e in moved)
+    assert all(not e.br_valid for e in moved) and all(e.br_valid and e.hr_valid for e in still)
+    if refuses_hr:
+        assert not any(e.hr_valid for e in moved)
+    else:
+        # the quality gate alone decides, and this clean 72 bpm heart passes it through the step
+        assert all(e.hr_valid == ("low_quality" not in e.flags) for e in moved)
+        trusted = [e for e in moved if e.hr_valid]
+        assert trusted and all(abs(e.hr_bpm - 72.0) < 2.0 for e in trusted)
 
 
 def test_all_zero_stream_is_invalid() -> None:

@@ -138,6 +138,11 @@ class VitalsSettings(BaseModel):
     invalidate_on_motion: bool = Field(
         default=True, description="[-] body or arm motion makes the window invalid"
     )
+    body_motion_refuses_hr: bool = Field(
+        default=False,
+        description="[-] with invalidate_on_motion, body motion refuses the window's HR too; by default it "
+        "refuses the BR only and the HR's own quality gate judges the HR (arm motion refuses both) [A, V]",
+    )
     ego_motion: bool = Field(
         default=True,
         description="[-] hand the arm's own slow motion along the line of sight (arm/state) to the chains "
@@ -829,11 +834,15 @@ class VitalsPipeline:
                 **extra,
             )
             flags += [flag for flag in result.flags if flag not in flags]
-        trusted = (
-            not defects
-            and "frame_rate" not in flags
-            and not ((body or arm or "motion" in flags) and s.invalidate_on_motion)
-        )
+        # Body motion (the chest's own bursts, `body_motion_samples`) refuses the BR: a 5 mm step of the
+        # body reads as half a breath. The HR it leaves to the HR's quality gate: on development seeds
+        # 1000 and 1100 the windows refused for body motion alone scored the HR as well as the trusted
+        # ones (docs/results.md). Arm motion refuses both.
+        usable = not defects and "frame_rate" not in flags
+        arm_refuses = arm and s.invalidate_on_motion
+        body_refuses = (body or "motion" in flags) and s.invalidate_on_motion
+        trusted_hr = usable and not arm_refuses and not (body_refuses and s.body_motion_refuses_hr)
+        trusted = usable and not arm_refuses and not body_refuses
         hr = br = hr_quality = br_quality = None
         peak_ns: list[int] = []
         breath_mm = heart_mm = np.zeros(count, dtype=np.float32)
@@ -857,7 +866,7 @@ class VitalsPipeline:
         br_ok = br is not None and br_quality is not None and br_quality >= s.br_min_quality_db
         if result is not None and (not hr_ok or not br_ok):
             flags.append("low_quality")
-        hr_valid = trusted and hr_ok and hr is not None
+        hr_valid = trusted_hr and hr_ok and hr is not None
         if hr_valid and hr is not None and self._hr_jumps(end_ns, chest_bin, hr):
             hr_valid = False
             flags.append("hr_jump")
