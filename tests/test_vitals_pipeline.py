@@ -139,14 +139,24 @@ def test_hr_and_br_of_a_point_target_at_one_metre(recording) -> None:
     assert pipeline.counters["windows"] == len(out)
 
 
-@pytest.mark.parametrize("refuses_hr", [False, True])
-def test_body_motion_refuses_the_breathing_rate_and_leaves_the_heart_rate_to_its_gate(refuses_hr) -> None:
+@pytest.mark.parametrize(
+    ("algorithm", "setting", "refuses_hr"),
+    [
+        ("activevital", None, False),  # ours: the HR gate judges it (quality.HR_GATE_JUDGES_BODY_MOTION)
+        ("activevital", True, True),
+        ("second-order-de", None, True),  # a baseline: body motion refuses its HR
+        ("second-order-de", False, False),
+    ],
+)
+def test_body_motion_refuses_the_breathing_rate_and_leaves_our_heart_rate_to_its_gate(
+    algorithm, setting, refuses_hr
+) -> None:
     # A 10 mm step of the chest in 0.5 s at 30 s: the windows holding it are flagged "motion" and their
-    # BR refused (a step reads as half a breath); their HR is judged by the HR's own quality gate, unless
-    # the setting refuses it too.
+    # BR refused (a step reads as half a breath); our HR is judged by the HR's own quality gate, a
+    # baseline's is refused, unless the setting says otherwise.
     config = make_config()
     adc, stamps = synth_cube(config, 46.0, movement=(30.0, 0.5, 10e-3))
-    pipeline = VitalsPipeline(VitalsSettings(body_motion_refuses_hr=refuses_hr))
+    pipeline = VitalsPipeline(VitalsSettings(algorithm=algorithm, body_motion_refuses_hr=setting))
     pipeline.set_config(config)
     out = [e for e, _ in run(pipeline, frames_of(config, adc, stamps))]
     moved = [e for e in out if e.window_start_ns <= 30.5e9 and e.window_end_ns >= 30.0e9]
@@ -156,10 +166,11 @@ def test_body_motion_refuses_the_breathing_rate_and_leaves_the_heart_rate_to_its
     if refuses_hr:
         assert not any(e.hr_valid for e in moved)
     else:
-        # the quality gate alone decides, and this clean 72 bpm heart passes it through the step
-        assert all(e.hr_valid == ("low_quality" not in e.flags) for e in moved)
+        # the quality gate alone decides; ours passes this clean 72 bpm heart through the step
+        assert all(e.hr_valid == ("low_quality" not in e.flags and "hr_jump" not in e.flags) for e in moved)
         trusted = [e for e in moved if e.hr_valid]
-        assert trusted and all(abs(e.hr_bpm - 72.0) < 2.0 for e in trusted)
+        assert all(abs(e.hr_bpm - 72.0) < 2.0 for e in trusted)
+        assert trusted or algorithm != "activevital"
 
 
 def test_all_zero_stream_is_invalid() -> None:

@@ -40,6 +40,7 @@ from .dsp.range import range_profile
 from .dsp.spectrum import CentroidMode
 from .quality import (
     FLAG_NAMES,
+    HR_GATE_JUDGES_BODY_MOTION,
     HR_MAX_JUMP_BPM,
     FrameDefect,
     adc_rails,
@@ -138,10 +139,11 @@ class VitalsSettings(BaseModel):
     invalidate_on_motion: bool = Field(
         default=True, description="[-] body or arm motion makes the window invalid"
     )
-    body_motion_refuses_hr: bool = Field(
-        default=False,
-        description="[-] with invalidate_on_motion, body motion refuses the window's HR too; by default it "
-        "refuses the BR only and the HR's own quality gate judges the HR (arm motion refuses both) [A, V]",
+    body_motion_refuses_hr: bool | None = Field(
+        default=None,
+        description="[-] with invalidate_on_motion, body motion refuses the window's HR too (it always "
+        "refuses the BR; arm motion both); False leaves the HR to its quality gate; None: the "
+        "algorithm's own (quality.HR_GATE_JUDGES_BODY_MOTION: ours leaves it to the gate) [A, V]",
     )
     ego_motion: bool = Field(
         default=True,
@@ -835,13 +837,15 @@ class VitalsPipeline:
             )
             flags += [flag for flag in result.flags if flag not in flags]
         # Body motion (the chest's own bursts, `body_motion_samples`) refuses the BR: a 5 mm step of the
-        # body reads as half a breath. The HR it leaves to the HR's quality gate: on development seeds
-        # 1000 and 1100 the windows refused for body motion alone scored the HR as well as the trusted
-        # ones (docs/results.md). Arm motion refuses both.
+        # body reads as half a breath. The HR of the algorithms in HR_GATE_JUDGES_BODY_MOTION it leaves
+        # to their HR quality gate (see there). Arm motion refuses both.
         usable = not defects and "frame_rate" not in flags
         arm_refuses = arm and s.invalidate_on_motion
         body_refuses = (body or "motion" in flags) and s.invalidate_on_motion
-        trusted_hr = usable and not arm_refuses and not (body_refuses and s.body_motion_refuses_hr)
+        refuses_hr = s.body_motion_refuses_hr
+        if refuses_hr is None:
+            refuses_hr = s.algorithm not in HR_GATE_JUDGES_BODY_MOTION
+        trusted_hr = usable and not arm_refuses and not (body_refuses and refuses_hr)
         trusted = usable and not arm_refuses and not body_refuses
         hr = br = hr_quality = br_quality = None
         peak_ns: list[int] = []

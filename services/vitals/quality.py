@@ -10,6 +10,7 @@ from typing import Literal
 import numpy as np
 
 __all__ = [
+    "HR_GATE_JUDGES_BODY_MOTION",
     "HR_GATE_RATE_EDGES_BPM",
     "HR_MAX_JUMP_BPM",
     "HR_QUALITY_THRESHOLDS",
@@ -79,6 +80,18 @@ HR_QUALITY_THRESHOLDS_ON_ARM: dict[str, tuple[float, ...]] = {
 """[dB] per algorithm and rate band: the HR gate of a radar on the arm (the pipeline is handed arm states
 within the window or the one before it), from the active heart-free control windows from the first
 hold, by the run and rule of :data:`HR_QUALITY_THRESHOLDS`."""
+
+HR_GATE_JUDGES_BODY_MOTION: frozenset[str] = frozenset({"activevital"})
+"""Algorithms whose HR a window's body motion (``body_motion_samples``) does not refuse: their HR quality
+gate judges it; body motion refuses every algorithm's BR, and arm motion both [A, V]. The pipeline
+setting ``body_motion_refuses_hr`` overrides it for one run. Ours only, because only ours keeps its
+accuracy there. SIMULATED, every window of development seeds 1000 and 1100 (12 subjects x 75 s, static
+and active) scored gated, body motion refusing the HR / not: ours 0.55 bpm at 129 of 192 windows ->
+0.58 at 153 (static, 1000), 0.79 at 95 -> 0.80 at 120 (active, 1000), 1.07 at 153 -> 1.03 at 166
+and 0.87 at 145 -> 0.86 at 155 (1100); second-order DE 0.58 -> 1.07 and 3.98 -> 5.92 bpm static. On
+the report seeds with the rule for every chain (report run 26, docs/results.md) the heart-free
+windows passing TI's gate went 11 -> 55 of 336 and second-order DE's 16 -> 33: their quality figures
+rise with a movement, ours (an autocorrelation confidence after the moving-RMS gain) does not (24 -> 30)."""
 
 HR_MAX_JUMP_BPM: dict[str, float] = {"activevital": 15.0}
 """[bpm] per algorithm: the pipeline's HR-jump rule (a valid HR this far from the last valid one is held
