@@ -137,7 +137,9 @@ class VitalsSettings(BaseModel):
         description="[-] block RMS of the phase derivative over its median that means body motion",
     )
     invalidate_on_motion: bool = Field(
-        default=True, description="[-] body or arm motion makes the window invalid"
+        default=True,
+        description="[-] body or arm motion makes the window invalid (for the HR of body motion, see "
+        "body_motion_refuses_hr)",
     )
     body_motion_refuses_hr: bool | None = Field(
         default=None,

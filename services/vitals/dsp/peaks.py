@@ -31,9 +31,10 @@ def breath_peak_times(
     apart, when their prominence reaches ``close_prominence_ratio`` times the median prominence of the
     first pass's peaks; of two peaks closer than that the higher stays [A]. An uneven rhythm has short
     breaths that the first pass's distance skips (an interval of 0.55 periods lies 1.4 standard
-    deviations below the mean at the largest of Tobin et al. 1988's interval CVs, 0.32), while a ripple on a long exhale, which
-    a short distance alone would count, rises far less than a breath. That a short breath is about as
-    deep as the others is our assumption: the simulator draws depth and interval independently.
+    deviations below the mean at the largest of Tobin et al. 1988's interval CVs, 0.32), while a
+    ripple on a long exhale, which a short distance alone would count, rises far less than a breath.
+    That a short breath is about as deep as the others is our assumption: the simulator draws depth
+    and interval independently.
 
     Parameters
     ----------
@@ -66,6 +67,10 @@ def breath_peak_times(
     waveform = np.asarray(waveform, dtype=np.float64)
     if waveform.ndim != 1:
         raise ValueError(f"waveform must be 1-D, got shape {waveform.shape}")
+    if close_distance_factor is not None and not 0 < close_distance_factor <= distance_factor:
+        raise ValueError(
+            f"close_distance_factor must be in (0, distance_factor], got {close_distance_factor}"
+        )
     if waveform.size < 3:
         return np.zeros(0)
     rate = max_breath_hz if breath_hz is None or breath_hz <= 0 else min(breath_hz, max_breath_hz)
@@ -76,10 +81,6 @@ def breath_peak_times(
         waveform, distance=distance, prominence=prominence if prominence > 0 else None
     )
     if close_distance_factor is not None and indices.size:
-        if not 0 < close_distance_factor <= distance_factor:
-            raise ValueError(
-                f"close_distance_factor must be in (0, distance_factor], got {close_distance_factor}"
-            )
         prominences = (
             props["prominences"] if "prominences" in props else peak_prominences(waveform, indices)[0]
         )
