@@ -651,6 +651,7 @@ def run_tables(
         "valid": sum(1 for s in scored if s["valid"]),
         "br": _errors([s["br_bpm"] - s["true_br_bpm"] if s["br_bpm"] is not None else 30.0 for s in scored]),
         "hr": _errors([s["hr_bpm"] - s["true_hr_bpm"] if s["hr_bpm"] is not None else 30.0 for s in scored]),
+        "per_recording": stats,  # each recording's estimates, references and gate, as scored above
     }
     from activevital.evaluation.validate_sim import validation_rows
 

@@ -51,7 +51,7 @@ def test_one_short_subject_gives_every_paradigm_algorithm_and_scoring_row(tmp_pa
     }
     for c in result["heart_free"]:
         assert c["windows"] > 0 and 0 <= c["passed"] <= c["windows"]
-    assert result["statistics"]["recordings"] == 0
+    assert result["statistics"]["recordings"] == 0 and result["statistics"]["per_recording"] == []
     assert result["paired"] == []  # one subject: nothing to pair over
     assert result["targets"]["ours_best_hr_shown"] is False
     assert set(result["targets"]) >= {"active_all_hr_mae_le_2_0_bpm", "heart_free_pass_le_10pct"}
