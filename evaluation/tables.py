@@ -21,9 +21,10 @@ window of every method with its ungated estimate (the paper-comparable figure); 
 Also measured: the share of heart-free control windows (the same subjects with the heart removed,
 ``heart.present = false``; static over every window, active from the first hold, as the gates are
 calibrated) that pass each method's gate; the statistics table (the paper's
-Table 4: 30 recordings of 25 s in the active paradigm, our method, every recording with three true
-breaths or more in its window scored against the true rates over that window's span,
-:func:`window_reference`); and the
+Table 4: 30 recordings of 25 s in the active paradigm, our method, each the first window that starts
+at the sensing pose as the main tables' measurement does, every recording with three true breaths or
+more in its window scored against the true rates over that window's span, :func:`window_reference`);
+and the
 fast-breathing stress set (20-26 /min), reported without a target. Everything here is simulated and
 labelled with its seeds; report seeds (:mod:`activevital.evaluation.seeds`) are the default.
 """
@@ -78,7 +79,11 @@ TURNED_YAW_DEG = (30.0, 45.0)
 """[deg] |yaw| of the subject in the proximity and active paradigms (dsp-and-sim.md 3.5) [A]."""
 STATS_RECORDINGS = 30
 STATS_RECORD_S = 25.0
-STATS_SETTLE_S = 6.0
+STATS_HOP_S = 2.0
+"""[s] the pipeline's default window hop (``VitalsSettings.hop_s``): a statistics recording's window is
+the first to start at or after the sensing pose, so it may start up to one hop after it."""
+STATS_DURATION_S = ALIGN_BUDGET_S + STATS_RECORD_S + STATS_HOP_S
+"""[s] simulated per statistics recording: the alignment budget, the 25 s window and one hop."""
 CAMERA = {"width": 640, "height": 480, "hfov_deg": 87.0}
 """[A] The camera the controller needs at D_ref (see evaluation/alignment.py)."""
 
@@ -349,23 +354,29 @@ def window_reference(truths: list[Any], start_ns: int, end_ns: int) -> tuple[flo
     return true_hr, true_br
 
 
-def _stats_task(args: tuple[Scenario, float]) -> dict[str, Any]:
-    scenario, settle_s = args
-    rec = simulate(scenario, "active", settle_s + STATS_RECORD_S)
+def _stats_task(scenario: Scenario) -> dict[str, Any]:
+    """One statistics recording: the first 25 s window that starts at the sensing pose (the controller's
+    first ``hold``, :func:`measurement_start_s`, as the main tables' measurement starts), scored against
+    the true rates over that window's span (:func:`window_reference`)."""
+    rec = simulate(scenario, "active", STATS_DURATION_S)
     estimates = run_chain(rec, "activevital", window_s=STATS_RECORD_S)
-    last = estimates[-1] if estimates else None
-    if last is not None:  # the reference over the window the estimate saw
-        true_hr, true_br = window_reference(rec.truths, last.window_start_ns, last.window_end_ns)
+    start_s = measurement_start_s(rec)
+    after = [e for e in estimates if e.window_start_ns / 1e9 >= start_s - 1e-6]
+    chosen = min(after, key=lambda e: e.window_start_ns) if after else (estimates[-1] if estimates else None)
+    if chosen is not None:  # the reference over the window the estimate saw
+        true_hr, true_br = window_reference(rec.truths, chosen.window_start_ns, chosen.window_end_ns)
     else:
         end = rec.frames[-1].header.stamp_ns
         true_hr, true_br = window_reference(rec.truths, end - round(STATS_RECORD_S * 1e9), end)
     return {
         "subject": scenario.name,
-        "hr_bpm": last.hr_ungated_bpm if last else None,
-        "br_bpm": last.br_ungated_bpm if last else None,
+        "hr_bpm": chosen.hr_ungated_bpm if chosen else None,
+        "br_bpm": chosen.br_ungated_bpm if chosen else None,
         "true_hr_bpm": true_hr,
         "true_br_bpm": true_br,
-        "valid": bool(last and last.hr_valid and last.br_valid),
+        "valid": bool(chosen and chosen.hr_valid and chosen.br_valid),
+        "sensing_pose_s": start_s,
+        "window_start_s": chosen.window_start_ns / 1e9 if chosen else None,
     }
 
 
@@ -640,10 +651,8 @@ def run_tables(
 
     stats = []
     if stats_recordings > 0:
-        stats_subjects = random_scenarios(
-            stats_recordings, seed + 1, duration_s=STATS_SETTLE_S + STATS_RECORD_S
-        )
-        stats = _pool_map(_stats_task, [(s, STATS_SETTLE_S) for s in stats_subjects], workers, "statistics")
+        stats_subjects = random_scenarios(stats_recordings, seed + 1, duration_s=STATS_DURATION_S)
+        stats = _pool_map(_stats_task, stats_subjects, workers, "statistics")
     scored = [s for s in stats if s["true_hr_bpm"] and s["true_br_bpm"]]
     statistics = {
         "recordings": len(stats),
@@ -915,7 +924,7 @@ def _figures(
     seed_text = f", seed {seeds['statistics']}" if seeds and "statistics" in seeds else ""
     fig.suptitle(
         f"SIMULATED{seed_text}: {len(stats)} recordings x {STATS_RECORD_S:g} s, active paradigm, our method\n"
-        f"every recording's last window ({with_reference} with a breathing reference)"
+        f"each recording's first window from the sensing pose ({with_reference} with a breathing reference)"
     )
     fig.tight_layout()
     paths.append(out_dir / "fig9_error_distribution.png")

@@ -9,6 +9,7 @@ import pytest
 
 from activevital.evaluation import tables
 from activevital.services.vitals import algorithms
+from activevital.sim.scenario import random_scenarios
 
 
 def test_one_short_subject_gives_every_paradigm_algorithm_and_scoring_row(tmp_path) -> None:
@@ -258,3 +259,15 @@ def test_the_statistics_reference_is_the_span_of_the_estimates_own_window() -> N
     # the breath after the window would have been counted by a span that runs on past it
     assert tables.window_reference(truths, 0, 26 * ns)[1] == pytest.approx(60.0 * 6 / 24.5)
     assert tables.window_reference(truths, 0, 6 * ns) == (pytest.approx(75.0), None)
+
+
+def test_a_statistics_recording_starts_at_the_sensing_pose_not_during_the_alignment() -> None:
+    # Dev seed 1300's second subject reaches hold at about 2 s: its window is the first to start after
+    # that (window ends lie on the 2 s hop grid), not one a fixed settling time later.
+    scenario = random_scenarios(2, 1300, duration_s=tables.STATS_DURATION_S)[1]
+    row = tables._stats_task(scenario)
+    pose, start = row["sensing_pose_s"], row["window_start_s"]
+    assert 0.0 < pose < 4.0, row
+    assert pose - 1e-6 <= start < pose + tables.STATS_HOP_S, row
+    # scored against the truth over that same window
+    assert row["true_br_bpm"] is not None and abs(row["br_bpm"] - row["true_br_bpm"]) < 1.0, row
