@@ -9,6 +9,7 @@ import pytest
 
 from activevital.evaluation import tables
 from activevital.services.vitals import algorithms
+from activevital.services.vitals.pipeline import VitalsSettings
 from activevital.sim.scenario import random_scenarios
 
 
@@ -269,5 +270,6 @@ def test_a_statistics_recording_starts_at_the_sensing_pose_not_during_the_alignm
     pose, start = row["sensing_pose_s"], row["window_start_s"]
     assert 0.0 < pose < 4.0, row
     assert pose - 1e-6 <= start < pose + tables.STATS_HOP_S, row
+    assert VitalsSettings().hop_s == tables.STATS_HOP_S  # the grid the pipeline's windows end on
     # scored against the truth over that same window
     assert row["true_br_bpm"] is not None and abs(row["br_bpm"] - row["true_br_bpm"]) < 1.0, row
