@@ -63,6 +63,8 @@ pytestmark = pytest.mark.slow
 # prominent as half the median breath) and our gates after them (2026-12-25; -2.5 -> -2.4 dB fixed at
 # 60-70 bpm): every figure above unchanged (static BI 0.049 s, active 0.14 s). Body motion leaving our
 # HR to its gate (2026-12-25): unchanged too (gated 0.36 bpm at 87 %, 0.70 at 83 %; heart-free 7 %).
+# A rate on the lowest breath harmonic kept when the heart has its own third harmonic there, and our
+# gates after it (2026-12-25): gated static 0.38 bpm at 93 %, active 0.68 at 88 %; heart-free 7 %.
 HR_ALL_BOUND_BPM = 7.5
 BI_ALL_BOUND_S = 0.15
 GATED_COVERAGE_MIN = 0.45

@@ -33,7 +33,7 @@ from activevital.services.vitals.algorithms.second_order_de import (
 )
 from activevital.services.vitals.algorithms.ti import TI, remove_impulses
 from activevital.services.vitals.dsp.hampel import hampel
-from activevital.services.vitals.dsp.spectrum import band_limited_waveform
+from activevital.services.vitals.dsp.spectrum import band_limited_waveform, harmonic_level_db
 from activevital.services.vitals.quality import (
     HR_GATE_RATE_EDGES_BPM,
     HR_QUALITY_THRESHOLDS,
@@ -189,6 +189,35 @@ def test_a_heart_free_chest_read_on_its_lowest_breath_harmonic_gets_no_quality()
     ours = ActiveVital().estimate(phase_of(breathing + heart, noise_rad=0.002), FS, WAVELENGTH)
     assert ours.hr_bpm == pytest.approx(84.0, abs=1.0)
     assert ours.hr_quality_db is not None and "breath_harmonic" not in ours.flags
+
+
+def test_a_heart_on_the_lowest_breath_harmonic_keeps_its_quality_by_its_own_third_harmonic() -> None:
+    """A 60 bpm heart on the 4th harmonic of 15 / min breathing: its own lines at 2 and 3 times its rate
+    keep it in the gate (flag ``breath_harmonic_heart``); the same breathing with no heart is refused,
+    and so is the heart when the rule refuses every rate on that harmonic (the field None)."""
+    t = np.arange(int(20 * FS)) / FS
+    psi = 2 * np.pi * 0.25 * t
+    breathing = sum(2.5 / k**3 * np.cos(k * psi + 0.7 * k) for k in range(1, 12))
+    beat = 2 * np.pi * 1.0 * t + 0.4
+    heart = 0.15 * np.cos(beat) + 0.05 * np.cos(2 * beat + 0.5) + 0.025 * np.cos(3 * beat + 1.0)
+    ours = ActiveVital().estimate(phase_of(breathing + heart, noise_rad=0.002), FS, WAVELENGTH)
+    assert ours.hr_bpm == pytest.approx(60.0, abs=1.5)
+    assert ours.hr_quality_db is not None and ours.flags == ["breath_harmonic_heart"]
+    refusing = ActiveVital(breath_harmonic_heart_third_db=None)
+    kept = refusing.estimate(phase_of(breathing + heart, noise_rad=0.002), FS, WAVELENGTH)
+    assert kept.hr_quality_db is None and kept.flags == ["breath_harmonic"]
+    heart_free = ActiveVital().estimate(phase_of(breathing, noise_rad=0.002), FS, WAVELENGTH)
+    assert heart_free.hr_quality_db is None and heart_free.flags == ["breath_harmonic"]
+
+
+def test_harmonic_level_db_reads_the_line_at_a_multiple_against_the_fundamental() -> None:
+    t = np.arange(int(20 * FS)) / FS
+    x = np.cos(2 * np.pi * 1.1 * t) + 0.1 * np.cos(2 * np.pi * 3.3 * t)
+    assert harmonic_level_db(x, FS, 1.1, 3) == pytest.approx(-20.0, abs=0.5)
+    assert harmonic_level_db(x, FS, 1.1, 2) < -40.0  # no line at 2.2 Hz
+    assert harmonic_level_db(x, FS, 3.5, 3) is None  # 10.5 Hz is past Nyquist
+    assert harmonic_level_db(x, FS, 1.1, 1) is None
+    assert harmonic_level_db(np.zeros(t.size), FS, 1.1, 3) is None
 
 
 def test_second_derivative_of_a_parabola_and_a_sinusoid() -> None:

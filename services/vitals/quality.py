@@ -40,7 +40,7 @@ development seeds 1000, 1100, 1800, 1900, 1910 and 1920, each scored under the g
 (docs/results.md)."""
 
 HR_QUALITY_THRESHOLDS: dict[str, tuple[float, ...]] = {
-    "activevital": (-2.9, -2.4, -5.8, -6.1),
+    "activevital": (-3.0, -2.6, -5.8, -6.1),
     "activevital-paper": (11.6, 11.6, 11.6, 10.0),
     "second-order-de": (-6.4, -6.5, -7.6, -8.9),
     "bandpass": (17.4, 16.5, 14.2, 17.2),
@@ -58,11 +58,13 @@ band, and none lies more than :data:`~activevital.evaluation.gates.BAND_FLOOR_BE
 rounded up to 0.1 dB. The arm's is the same over the active windows. Calibrated by
 ``activevital bench gates --workers 2 --json`` (SIMULATED, development seeds 1000, 1100, 1800, 1900,
 1910 and 1920 pooled, 16 subjects each x 75 s per paradigm, 534 s; on the simulator and chain of the
-twenty-fifth report run). Ours: the static 90th percentiles per band -3.00 / -2.49 / -5.90 / -8.76 dB
-over 431 / 1263 / 424 / 108 windows, -3.11 over every band, so the fastest band's gate is the floor,
--6.1; on the arm -5.94 / -5.36 / -6.21 / -10.55 over 390 / 1207 / 572 / 246 windows, -5.84 over every
-band, the fastest band -8.8. A seed's draw of 16 subjects passes 4.5-11.8 % of ours on a fixed mount
-and 5.2-16.6 % on the arm under the gates of the other five (the JSON's ``held_out``; 2.4-14.5 % on the
+twenty-fifth report run). Ours recalibrated alone after the heart's-third-harmonic exception to the
+breath-harmonic rule (``bench gates --algorithm activevital --workers 2``, 635 s): the static 90th
+percentiles per band -3.07 / -2.61 / -5.90 / -8.76 dB over 499 / 1310 / 424 / 108 windows, -3.17 over
+every band, so the fastest band's gate is the floor, -6.1; on the arm -5.91 / -5.40 / -6.21 / -10.55
+over 480 / 1251 / 572 / 246 windows, -5.85 over every band, the fastest band -8.8. A seed's draw of 16
+subjects passes 4.5-12.1 % of ours on a fixed mount and 5.8-17.7 % on the arm under the gates of the
+other five (the JSON's ``held_out``; 4.5-11.8 and 5.2-16.6 % before that exception, 2.4-14.5 % on the
 simulator before the twenty-third run). The figures differ in kind:
 ``activevital`` and ``second-order-de`` report an autocorrelation confidence (r = 0.5 is 0 dB), ``ti``
 TI's energy ratio, the others a spectral peak-to-floor ratio. The pipeline setting

@@ -16,6 +16,7 @@ from ..dsp.spectrum import (
     band_limited_waveform,
     fir_band_response,
     gaussian_smooth,
+    harmonic_level_db,
     harmonic_terms,
     magnitude_spectrum,
     spectral_centroid,
@@ -198,6 +199,9 @@ class ActiveVital:
        enough to keep them out and failed half of the true heart windows with them. Our gate went
        -0.2 -> -1.6 dB with the rule (``activevital bench gates``, dev 1000); coverage and gated MAE on
        dev 1000, 1100, 1800, 1900 (chosen on) and 1910, 1920 (checked) are in docs/results.md.
+       A rate on that harmonic keeps its quality when the heart displacement has a line of its own at
+       three times the rate (``breath_harmonic_heart_third_db``; flag ``breath_harmonic_heart``): most
+       windows the rule refused held a heart read right (dev 1000: 23 of 25 static).
        Why: with breathing at 8-20 /min its 4th-15th harmonics tile the heart band with lines as
        strong as a 0.1-0.2 mm heartbeat, so any spectral line search (the paper's centroid, 6b)
        often lands on one; their comb repeats only every breath (3-7 s),
@@ -281,6 +285,16 @@ class ActiveVital:
     rule off [A, V]"""
     breath_harmonic_tolerance_hz: float = 0.05
     """[Hz] step 6a: how near that harmonic counts as on it (3 bpm) [A, V]"""
+    breath_harmonic_heart_third_db: float | None = -21.0
+    """[dB] step 6a: a rate on the lowest respiration harmonic keeps its quality (and the gate judges
+    it) when the heart displacement's line at three times the rate is no more than this below the line
+    at the rate (:func:`~..dsp.spectrum.harmonic_level_db`, half width 0.03 Hz at the rate): a
+    heartbeat has harmonics of its own, a breath's harmonic has at three times its frequency only the
+    breath's far weaker harmonic of three times its order; the flag is then ``breath_harmonic_heart``.
+    None refuses every such rate [A, V]. The third, not the second: a heart read at half its rate on a
+    breath's harmonic has its own fundamental at twice the rate read, none at three times. SIMULATED
+    (the simulator's cardiac template has three harmonics, the third 6 dB below the second,
+    docs/simulator.md: our assumption): docs/results.md has the seeds and figures."""
     heart_harmonics: int = 4
     """[-] heart harmonics summed, each over its own band's floor, in the heart-line score; 1 is the
     paper's fundamental-only spectrum [A]"""
@@ -420,8 +434,16 @@ class ActiveVital:
                 orders=self.breath_harmonic_orders,
                 tolerance_hz=self.breath_harmonic_tolerance_hz,
             ):
-                hr_quality = None
-                flags.append("breath_harmonic")
+                third = (
+                    None
+                    if self.breath_harmonic_heart_third_db is None
+                    else harmonic_level_db(heart_m, fs_hz, hr / 60.0, 3, nfft=p.nfft)
+                )
+                if third is not None and third >= self.breath_harmonic_heart_third_db:
+                    flags.append("breath_harmonic_heart")
+                else:
+                    hr_quality = None
+                    flags.append("breath_harmonic")
         else:
             hr, hr_quality, flags = self._harmonic_sum(refined, fs_hz, heart_band, breath_hz)
         heart_mm = band_limited_waveform(heart_m, fs_hz, *heart_band) * 1e3

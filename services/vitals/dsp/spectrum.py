@@ -14,6 +14,7 @@ __all__ = [
     "band_limited_waveform",
     "fir_band_response",
     "gaussian_smooth",
+    "harmonic_level_db",
     "harmonic_sum",
     "harmonic_terms",
     "magnitude_spectrum",
@@ -73,6 +74,48 @@ def magnitude_spectrum(
         raise ValueError(f"window must be 'hann' or 'boxcar', got {window!r}")
     nfft = max(int(nfft), x.size)
     return np.fft.rfftfreq(nfft, 1.0 / fs), np.abs(np.fft.rfft(x, nfft))
+
+
+def harmonic_level_db(
+    x: np.ndarray,
+    fs: float,
+    f0_hz: float,
+    order: int,
+    *,
+    half_width_hz: float = 0.03,
+    nfft: int = 4096,
+) -> float | None:
+    """[dB] the line at ``order`` times ``f0_hz`` against the line at ``f0_hz`` in the magnitude spectrum
+    of ``x`` (:func:`magnitude_spectrum`, Hann, mean removed) [A].
+
+    Each line is the spectrum's highest value within ``half_width_hz`` of ``f0_hz`` and within
+    ``order * half_width_hz`` of ``order * f0_hz`` (a rate that wanders by a share over the window
+    spreads its harmonics by that share of their frequency). None when ``order * f0_hz`` plus its
+    half width is past the Nyquist frequency, ``f0_hz`` is not positive, ``order`` is below 2 or the line
+    at ``f0_hz`` is zero.
+
+    A pulse train (a heartbeat) has harmonics of its own at a set level below its fundamental; a line
+    that is itself the k-th harmonic of a slower periodicity (a breath's) has at ``order`` times its
+    frequency only that periodicity's ``order * k``-th harmonic, which falls steeply with its order
+    (1/k^3 for a breath smooth to its first derivative), and the noise.
+    """
+    _check_fs(fs)
+    if order < 2 or not f0_hz > 0 or half_width_hz <= 0:
+        return None
+    high_hz = order * (f0_hz + half_width_hz)
+    if high_hz >= fs / 2.0:
+        return None
+    freqs, magnitude = magnitude_spectrum(x, fs, nfft)
+
+    def line(centre_hz: float, half_hz: float) -> float:
+        near = np.abs(freqs - centre_hz) <= half_hz
+        return float(magnitude[near].max()) if near.any() else 0.0
+
+    fundamental = line(f0_hz, half_width_hz)
+    if fundamental <= 0.0:
+        return None
+    harmonic = line(order * f0_hz, order * half_width_hz)
+    return 20.0 * float(np.log10(max(harmonic, 1e-300) / fundamental))
 
 
 @lru_cache(maxsize=64)
