@@ -434,12 +434,11 @@ class ActiveVital:
                 orders=self.breath_harmonic_orders,
                 tolerance_hz=self.breath_harmonic_tolerance_hz,
             ):
+                least_db = self.breath_harmonic_heart_third_db
                 third = (
-                    None
-                    if self.breath_harmonic_heart_third_db is None
-                    else harmonic_level_db(heart_m, fs_hz, hr / 60.0, 3, nfft=p.nfft)
+                    None if least_db is None else harmonic_level_db(heart_m, fs_hz, hr / 60.0, 3, nfft=p.nfft)
                 )
-                if third is not None and third >= self.breath_harmonic_heart_third_db:
+                if third is not None and least_db is not None and third >= least_db:
                     flags.append("breath_harmonic_heart")
                 else:
                     hr_quality = None
